@@ -1,0 +1,1 @@
+"""The blast puzzle game: pymunk physics behind a Gymnasium interface, and the level ladder."""

@@ -1,0 +1,63 @@
+"""The ``sbi-churn`` command line.
+
+Each subcommand lives in a module of its own under :mod:`sbi_churn.cli` and is imported only
+when it runs, so ``sbi-churn --help`` stays fast and a subcommand that needs an optional extra
+(the game, torch, ray) costs nothing to the others. To add one, write the module and add a line
+to :data:`SUBCOMMANDS`.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import click
+
+from ..errors import SbiChurnError
+
+__all__ = ["SUBCOMMANDS", "main"]
+
+#: subcommand name -> ("module under sbi_churn.cli", "click command attribute", "one-line help")
+SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
+    "validate": ("validate", "validate", "Check a Runs, Human or Features table against its contract."),
+}
+
+
+class _LazyGroup(click.Group):
+    """A click group whose subcommands are imported on first use."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(SUBCOMMANDS)
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name not in SUBCOMMANDS:
+            return None
+        module, attr, _ = SUBCOMMANDS[name]
+        return getattr(importlib.import_module(f"{__name__}.{module}"), attr)
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        # Short help from the registry, so --help imports no subcommand module.
+        rows = [(name, SUBCOMMANDS[name][2]) for name in self.list_commands(ctx)]
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
+
+    def invoke(self, ctx: click.Context):
+        try:
+            return super().invoke(ctx)
+        except SbiChurnError as exc:
+            # Errors meant for people: one line, no traceback.
+            raise click.ClickException(str(exc)) from None
+
+
+def _version() -> str:
+    from .. import __version__
+
+    return __version__
+
+
+@click.group(cls=_LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(version=_version(), prog_name="sbi-churn")
+def main() -> None:
+    """Predict human pass and churn rates of game levels from AI gameplay, with uncertainty.
+
+    Data flows one way: game -> runs -> features -> predictors -> reports.
+    """

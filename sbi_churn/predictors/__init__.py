@@ -1,0 +1,1 @@
+"""Pass and churn rate predictors: the paper's baseline and extended, and the Bayesian model."""

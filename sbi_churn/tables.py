@@ -1,0 +1,433 @@
+"""Data contracts: the Runs, Human and Features tables, and their validators.
+
+Every table enters the package through :func:`validate_runs`, :func:`validate_human` or
+:func:`validate_features` (the readers in :mod:`sbi_churn.io` call them). A validator returns a
+copy with canonical dtypes and raises :class:`~sbi_churn.errors.TableError` at the first
+violation, naming the source, the row, the level and the column. Nothing is dropped, clipped or
+rounded: a lossless conversion (``3.0`` to ``3``, ``"true"`` to ``True``) is the most a validator
+does to a value.
+
+Runs
+    One row per AI play of one level. Key ``(level, agent, run)``.
+Human
+    One row per level with telemetry. Key ``level``.
+Features
+    One row per level, one float column per feature. Key ``level``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+
+from .errors import TableError
+
+__all__ = [
+    "FEATURES",
+    "HUMAN",
+    "RUNS",
+    "Column",
+    "Schema",
+    "TableKind",
+    "add_run_metrics",
+    "detect_kind",
+    "validate",
+    "validate_features",
+    "validate_human",
+    "validate_runs",
+]
+
+TableKind = Literal["runs", "human", "features"]
+ValueKind = Literal["int", "float", "bool", "str"]
+
+
+@dataclass(frozen=True)
+class Column:
+    """One column of a schema.
+
+    ``low``/``high`` bound the values (inclusive); ``None`` means unbounded.
+    """
+
+    name: str
+    kind: ValueKind
+    low: float | None = None
+    high: float | None = None
+    required: bool = True
+    doc: str = ""
+
+    @property
+    def kind_text(self) -> str:
+        return {"int": "an integer", "float": "a number", "bool": "a boolean", "str": "text"}[
+            self.kind
+        ]
+
+    def describe(self) -> str:
+        text = self.kind_text
+        if self.low is not None and self.high is not None:
+            text += f" in [{_fmt(self.low)}, {_fmt(self.high)}]"
+        elif self.low is not None:
+            text += f" >= {_fmt(self.low)}"
+        return text
+
+
+@dataclass(frozen=True)
+class Schema:
+    """A table's columns, key and cross-column rules.
+
+    ``rules`` are ``(left, right)`` pairs meaning ``left <= right`` on every row.
+    ``open_columns`` says whether columns beyond the schema are allowed.
+    """
+
+    kind: TableKind
+    columns: tuple[Column, ...]
+    key: tuple[str, ...]
+    rules: tuple[tuple[str, str], ...] = ()
+    open_columns: bool = False
+    extra_kind: ValueKind | None = None
+    doc: str = ""
+    column_names: tuple[str, ...] = field(init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "column_names", tuple(c.name for c in self.columns))
+
+
+RUNS = Schema(
+    kind="runs",
+    columns=(
+        Column("level", "int", low=1, doc="1-based position in the level sequence"),
+        Column("agent", "str", doc="which AI player, e.g. 'ppo' or 'mcts-drl-myopic'"),
+        Column("run", "int", low=0, doc="run number within (level, agent)"),
+        Column("seed", "int", doc="the seed the run was played with"),
+        Column("passed", "bool", doc="whether the level was passed within move_budget"),
+        Column("moves_used", "int", low=0, doc="moves the agent used"),
+        Column("move_budget", "int", low=1, doc="moves this agent was given"),
+        Column("goals_required", "int", low=1, doc="total goal units of the level"),
+        Column("goals_cleared", "int", low=0, doc="goal units done, capped per goal"),
+    ),
+    key=("level", "agent", "run"),
+    rules=(("moves_used", "move_budget"), ("goals_cleared", "goals_required")),
+    open_columns=True,
+    doc="One row per AI play of one level.",
+)
+
+HUMAN = Schema(
+    kind="human",
+    columns=(
+        Column("level", "int", low=1, doc="1-based position in the level sequence"),
+        Column("pass_rate", "float", low=0, high=1, doc="mean over players of 1/attempts"),
+        Column("churn_rate", "float", low=0, high=1, doc="share of players who then quit"),
+        Column("players", "int", low=1, required=False, doc="how many players tried it"),
+    ),
+    key=("level",),
+    doc="One row per level with telemetry.",
+)
+
+FEATURES = Schema(
+    kind="features",
+    columns=(Column("level", "int", low=1, doc="1-based position in the level sequence"),),
+    key=("level",),
+    open_columns=True,
+    extra_kind="float",
+    doc="One row per level, one float column per feature.",
+)
+
+SCHEMAS: dict[str, Schema] = {"runs": RUNS, "human": HUMAN, "features": FEATURES}
+
+
+def detect_kind(columns: Sequence[str]) -> TableKind:
+    """Guess a table's kind from its column names."""
+    names = set(columns)
+    if {"agent", "run"} <= names or {"moves_used", "move_budget"} & names:
+        return "runs"
+    if {"pass_rate", "churn_rate"} & names:
+        return "human"
+    return "features"
+
+
+def validate(
+    df: pd.DataFrame,
+    kind: TableKind | None = None,
+    *,
+    source: str = "<DataFrame>",
+    n_levels: int | None = None,
+) -> pd.DataFrame:
+    """Validate a table of the given (or detected) kind; see the kind-specific validators."""
+    kind = kind or detect_kind(list(df.columns))
+    if kind not in SCHEMAS:
+        raise TableError(f"unknown table kind {kind!r}", source=source, expected="runs, human or features")
+    return _validate(df, SCHEMAS[kind], source=source, n_levels=n_levels)
+
+
+def validate_runs(
+    df: pd.DataFrame, *, source: str = "<DataFrame>", n_levels: int | None = None
+) -> pd.DataFrame:
+    """Validate a Runs table and return it with canonical dtypes.
+
+    ``n_levels``, when given, is the length of the level sequence: levels beyond it are errors.
+    """
+    return _validate(df, RUNS, source=source, n_levels=n_levels)
+
+
+def validate_human(
+    df: pd.DataFrame, *, source: str = "<DataFrame>", n_levels: int | None = None
+) -> pd.DataFrame:
+    """Validate a Human table (``level``, ``pass_rate``, ``churn_rate``, optional ``players``)."""
+    return _validate(df, HUMAN, source=source, n_levels=n_levels)
+
+
+def validate_features(
+    df: pd.DataFrame, *, source: str = "<DataFrame>", n_levels: int | None = None
+) -> pd.DataFrame:
+    """Validate a Features table: ``level`` plus at least one finite float feature column."""
+    return _validate(df, FEATURES, source=source, n_levels=n_levels)
+
+
+def add_run_metrics(runs: pd.DataFrame) -> pd.DataFrame:
+    """Add the derived Runs columns of the design brief to a validated Runs table.
+
+    ``moves_left = move_budget - moves_used`` if passed else 0,
+    ``moves_left_ratio = moves_left / move_budget``,
+    ``goals_cleared_pct = goals_cleared / goals_required``.
+    """
+    out = runs.copy()
+    out["moves_left"] = np.where(out["passed"], out["move_budget"] - out["moves_used"], 0)
+    out["moves_left_ratio"] = out["moves_left"] / out["move_budget"]
+    out["goals_cleared_pct"] = out["goals_cleared"] / out["goals_required"]
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# The checks, in the order a person would want to hear about problems.
+
+
+def _validate(
+    df: pd.DataFrame, schema: Schema, *, source: str, n_levels: int | None
+) -> pd.DataFrame:
+    if not isinstance(df, pd.DataFrame):
+        raise TableError(
+            f"got {type(df).__name__}, not a table", source=source, expected="a pandas DataFrame"
+        )
+    if df.empty or len(df) == 0:
+        raise TableError(
+            f"the {schema.kind} table is empty", source=source, expected="at least one row"
+        )
+    _check_columns(df, schema, source)
+    out = df.reset_index(drop=True).copy()
+    levels = out["level"] if "level" in out else None
+    columns = [c for c in schema.columns if c.name in out.columns]
+    if schema.extra_kind is not None:
+        columns += [
+            Column(str(name), schema.extra_kind)
+            for name in out.columns
+            if name not in schema.column_names
+        ]
+    for column in columns:
+        out[column.name] = _coerce(out[column.name], column, source, levels)
+        levels = out["level"]
+    for left, right in schema.rules:
+        bad = np.flatnonzero(out[left].to_numpy() > out[right].to_numpy())
+        if bad.size:
+            i = int(bad[0])
+            raise TableError(
+                f"{left} = {out[left].iat[i]} exceeds {right} = {out[right].iat[i]}",
+                source=source,
+                row=i + 1,
+                level=int(out["level"].iat[i]),
+                column=left,
+                expected=f"{left} <= {right}",
+            )
+    if n_levels is not None:
+        bad = np.flatnonzero(out["level"].to_numpy() > n_levels)
+        if bad.size:
+            i = int(bad[0])
+            raise TableError(
+                f"level {out['level'].iat[i]} does not exist in a sequence of {n_levels} levels",
+                source=source,
+                row=i + 1,
+                column="level",
+                expected=f"levels in 1..{n_levels}",
+            )
+    duplicated = np.flatnonzero(out.duplicated(list(schema.key), keep="first").to_numpy())
+    if duplicated.size:
+        i = int(duplicated[0])
+        key = ", ".join(f"{k}={out[k].iat[i]}" for k in schema.key)
+        first = int(np.flatnonzero((out[list(schema.key)] == out.loc[i, list(schema.key)]).all(axis=1))[0])
+        raise TableError(
+            f"duplicate key ({key}), first seen at row {first + 1}",
+            source=source,
+            row=i + 1,
+            level=int(out["level"].iat[i]),
+            column=", ".join(schema.key),
+            expected=f"one row per ({', '.join(schema.key)})",
+        )
+    return out
+
+
+def _check_columns(df: pd.DataFrame, schema: Schema, source: str) -> None:
+    names = [str(c) for c in df.columns]
+    if len(set(names)) != len(names):
+        twice = sorted({n for n in names if names.count(n) > 1})
+        raise TableError(
+            f"column {twice[0]!r} appears more than once", source=source, column=twice[0],
+            expected="unique column names",
+        )
+    missing = [c.name for c in schema.columns if c.required and c.name not in names]
+    if missing:
+        raise TableError(
+            f"missing required column{'s' if len(missing) > 1 else ''} "
+            + ", ".join(repr(m) for m in missing),
+            source=source,
+            column=missing[0],
+            expected=f"a {schema.kind} table with columns "
+            + ", ".join(c.name for c in schema.columns if c.required),
+        )
+    if not schema.open_columns:
+        extra = [n for n in names if n not in schema.column_names]
+        if extra:
+            raise TableError(
+                f"unexpected column {extra[0]!r}",
+                source=source,
+                column=extra[0],
+                expected="only the columns " + ", ".join(schema.column_names),
+            )
+    if schema.extra_kind is not None and len(names) < 2:
+        raise TableError(
+            "no feature columns", source=source, expected="'level' and at least one feature column"
+        )
+
+
+_TRUE = {"true", "1", "yes"}
+_FALSE = {"false", "0", "no"}
+
+
+def _coerce(
+    values: pd.Series, column: Column, source: str, levels: pd.Series | None
+) -> pd.Series:
+    """Return ``values`` in the column's canonical dtype, or raise at the first bad row."""
+
+    def fail(i: int, problem: str) -> TableError:
+        level = None
+        if levels is not None and column.name != "level":
+            raw = levels.iat[i]
+            if isinstance(raw, (int, np.integer)) or (isinstance(raw, float) and raw.is_integer()):
+                level = int(raw)
+        return TableError(
+            problem, source=source, row=i + 1, level=level, column=column.name,
+            expected=column.describe(),
+        )
+
+    missing = np.flatnonzero(values.isna().to_numpy())
+    if missing.size:
+        raise fail(int(missing[0]), "missing value (NaN or empty)")
+
+    converters: dict[str, Callable[[object], object]] = {
+        "int": _to_int,
+        "float": _to_float,
+        "bool": _to_bool,
+        "str": _to_str,
+    }
+    convert = converters[column.kind]
+    dtype = {"int": "int64", "float": "float64", "bool": "bool", "str": "str"}[column.kind]
+    fast = _fast_path(values, column.kind)
+    if fast is not None:
+        converted = fast
+    else:
+        items = []
+        for i, raw in enumerate(values.to_numpy(dtype=object)):
+            value = convert(raw)
+            if value is None:
+                raise fail(i, f"value {raw!r} is not {column.kind_text}")
+            items.append(value)
+        converted = pd.Series(items, index=values.index, dtype=dtype, name=values.name)
+
+    if column.kind == "float":
+        bad = np.flatnonzero(~np.isfinite(converted.to_numpy()))
+        if bad.size:
+            raise fail(int(bad[0]), f"value {converted.iat[int(bad[0])]} is not finite")
+    if column.kind in ("int", "float"):
+        arr = converted.to_numpy()
+        if column.low is not None:
+            bad = np.flatnonzero(arr < column.low)
+            if bad.size:
+                raise fail(int(bad[0]), f"value {_fmt(arr[bad[0]])} is below {_fmt(column.low)}")
+        if column.high is not None:
+            bad = np.flatnonzero(arr > column.high)
+            if bad.size:
+                raise fail(int(bad[0]), f"value {_fmt(arr[bad[0]])} is above {_fmt(column.high)}")
+    if column.kind == "str":
+        empty = np.flatnonzero(converted.str.strip().to_numpy() == "")
+        if empty.size:
+            raise fail(int(empty[0]), "empty text")
+    return converted
+
+
+def _fast_path(values: pd.Series, kind: ValueKind) -> pd.Series | None:
+    """Vectorised conversion for the common, already-correct dtypes."""
+    dtype = values.dtype
+    if kind == "int" and pd.api.types.is_integer_dtype(dtype) and not pd.api.types.is_bool_dtype(dtype):
+        return values.astype("int64")
+    if kind == "float" and (
+        pd.api.types.is_float_dtype(dtype)
+        or (pd.api.types.is_integer_dtype(dtype) and not pd.api.types.is_bool_dtype(dtype))
+    ):
+        return values.astype("float64")
+    if kind == "bool" and pd.api.types.is_bool_dtype(dtype):
+        return values.astype("bool")
+    return None
+
+
+def _to_int(raw: object) -> int | None:
+    if isinstance(raw, (bool, np.bool_)):
+        return None
+    if isinstance(raw, (int, np.integer)):
+        return int(raw)
+    if isinstance(raw, (float, np.floating)):
+        return int(raw) if float(raw).is_integer() else None
+    if isinstance(raw, str):
+        try:
+            return int(raw.strip())
+        except ValueError:
+            return None
+    return None
+
+
+def _to_float(raw: object) -> float | None:
+    if isinstance(raw, (bool, np.bool_)):
+        return None
+    if isinstance(raw, (int, float, np.integer, np.floating)):
+        return float(raw)
+    if isinstance(raw, str):
+        try:
+            return float(raw.strip())
+        except ValueError:
+            return None
+    return None
+
+
+def _to_bool(raw: object) -> bool | None:
+    if isinstance(raw, (bool, np.bool_)):
+        return bool(raw)
+    if isinstance(raw, (int, np.integer)) and int(raw) in (0, 1):
+        return bool(raw)
+    if isinstance(raw, (float, np.floating)) and float(raw) in (0.0, 1.0):
+        return bool(raw)
+    if isinstance(raw, str):
+        text = raw.strip().lower()
+        if text in _TRUE:
+            return True
+        if text in _FALSE:
+            return False
+    return None
+
+
+def _to_str(raw: object) -> str | None:
+    return raw if isinstance(raw, str) else None
+
+
+def _fmt(value: float) -> str:
+    value = float(value)
+    return str(int(value)) if value.is_integer() else f"{value:g}"
