@@ -2,7 +2,7 @@
 
 Writers round-trip exactly: ``read_table(write_table(df, path))`` equals ``df`` value for value
 and dtype for dtype (floats are written with the shortest representation that reads back to the
-same double, and read with pandas' round-trip parser).
+same double, and read back with an exact float parser).
 """
 
 from __future__ import annotations
@@ -17,6 +17,8 @@ from .tables import TableKind, detect_kind, validate
 __all__ = ["read_features", "read_human", "read_runs", "read_table", "write_table"]
 
 _SUFFIXES = {".csv": "csv", ".parquet": "parquet", ".pq": "parquet"}
+# pandas >= 3 parses floats exactly by default and deprecates the option; older pandas needs it.
+_CSV_FLOATS = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
 
 
 def _format(path: Path) -> str:
@@ -35,21 +37,25 @@ def read_raw(path: str | Path) -> pd.DataFrame:
     path = Path(path)
     fmt = _format(path)
     if not path.is_file():
-        raise TableError("no such file", source=str(path), expected="an existing .csv or .parquet file")
+        raise TableError(
+            "no such file", source=str(path), expected="an existing .csv or .parquet file"
+        )
     try:
         if fmt == "csv":
-            return pd.read_csv(path, float_precision="round_trip", skipinitialspace=True)
+            return pd.read_csv(path, skipinitialspace=True, **_CSV_FLOATS)
         return pd.read_parquet(path)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, OSError) as exc:
         first_line = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise TableError(
-            f"could not be read as {fmt.upper()} ({first_line})", source=str(path),
+            f"could not be read as {fmt.upper()} ({first_line})",
+            source=str(path),
             expected=f"a well-formed {fmt.upper()} file",
         ) from exc
     except Exception as exc:  # pyarrow raises its own types for corrupt Parquet files
         if type(exc).__module__.startswith("pyarrow"):
             raise TableError(
-                f"could not be read as Parquet ({exc})", source=str(path),
+                f"could not be read as Parquet ({exc})",
+                source=str(path),
                 expected="a well-formed Parquet file",
             ) from exc
         raise

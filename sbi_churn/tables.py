@@ -158,7 +158,9 @@ def validate(
     """Validate a table of the given (or detected) kind; see the kind-specific validators."""
     kind = kind or detect_kind(list(df.columns))
     if kind not in SCHEMAS:
-        raise TableError(f"unknown table kind {kind!r}", source=source, expected="runs, human or features")
+        raise TableError(
+            f"unknown table kind {kind!r}", source=source, expected="runs, human or features"
+        )
     return _validate(df, SCHEMAS[kind], source=source, n_levels=n_levels)
 
 
@@ -255,7 +257,9 @@ def _validate(
     if duplicated.size:
         i = int(duplicated[0])
         key = ", ".join(f"{k}={out[k].iat[i]}" for k in schema.key)
-        first = int(np.flatnonzero((out[list(schema.key)] == out.loc[i, list(schema.key)]).all(axis=1))[0])
+        first = int(
+            np.flatnonzero((out[list(schema.key)] == out.loc[i, list(schema.key)]).all(axis=1))[0]
+        )
         raise TableError(
             f"duplicate key ({key}), first seen at row {first + 1}",
             source=source,
@@ -272,7 +276,9 @@ def _check_columns(df: pd.DataFrame, schema: Schema, source: str) -> None:
     if len(set(names)) != len(names):
         twice = sorted({n for n in names if names.count(n) > 1})
         raise TableError(
-            f"column {twice[0]!r} appears more than once", source=source, column=twice[0],
+            f"column {twice[0]!r} appears more than once",
+            source=source,
+            column=twice[0],
             expected="unique column names",
         )
     missing = [c.name for c in schema.columns if c.required and c.name not in names]
@@ -304,9 +310,7 @@ _TRUE = {"true", "1", "yes"}
 _FALSE = {"false", "0", "no"}
 
 
-def _coerce(
-    values: pd.Series, column: Column, source: str, levels: pd.Series | None
-) -> pd.Series:
+def _coerce(values: pd.Series, column: Column, source: str, levels: pd.Series | None) -> pd.Series:
     """Return ``values`` in the column's canonical dtype, or raise at the first bad row."""
 
     def fail(i: int, problem: str) -> TableError:
@@ -316,7 +320,11 @@ def _coerce(
             if isinstance(raw, (int, np.integer)) or (isinstance(raw, float) and raw.is_integer()):
                 level = int(raw)
         return TableError(
-            problem, source=source, row=i + 1, level=level, column=column.name,
+            problem,
+            source=source,
+            row=i + 1,
+            level=level,
+            column=column.name,
             expected=column.describe(),
         )
 
@@ -368,7 +376,11 @@ def _coerce(
 def _fast_path(values: pd.Series, kind: ValueKind) -> pd.Series | None:
     """Vectorised conversion for the common, already-correct dtypes."""
     dtype = values.dtype
-    if kind == "int" and pd.api.types.is_integer_dtype(dtype) and not pd.api.types.is_bool_dtype(dtype):
+    if (
+        kind == "int"
+        and pd.api.types.is_integer_dtype(dtype)
+        and not pd.api.types.is_bool_dtype(dtype)
+    ):
         return values.astype("int64")
     if kind == "float" and (
         pd.api.types.is_float_dtype(dtype)

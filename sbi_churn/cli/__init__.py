@@ -18,7 +18,11 @@ __all__ = ["SUBCOMMANDS", "main"]
 
 #: subcommand name -> ("module under sbi_churn.cli", "click command attribute", "one-line help")
 SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
-    "validate": ("validate", "validate", "Check a Runs, Human or Features table against its contract."),
+    "validate": (
+        "validate",
+        "validate",
+        "Check a Runs, Human or Features table against its contract.",
+    ),
 }
 
 

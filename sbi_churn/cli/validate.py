@@ -16,7 +16,10 @@ from ..io import read_table
     help="Table kind; detected from the columns when omitted.",
 )
 @click.option(
-    "--levels", "n_levels", type=click.IntRange(min=1), default=None,
+    "--levels",
+    "n_levels",
+    type=click.IntRange(min=1),
+    default=None,
     help="Length of the level sequence; levels beyond it are errors.",
 )
 def validate(path: str, kind: str | None, n_levels: int | None) -> None:
