@@ -1,0 +1,218 @@
+"""Environments for PPO: which game to build, and a vector of them stepped in subprocesses.
+
+:class:`EnvSpec` is a small picklable description ("the blast game, compact view, 4 x the human
+moves") that any process can turn into an environment for a given level. :class:`VecEnv` steps
+``n_envs`` such environments, split over ``n_workers`` subprocesses (0 = in this process), and
+resets each one when its episode ends with a level sampled from the training levels, so one
+policy trains across the ladder (the default) or on one level (the paper's per-level policies).
+
+Each step returns stacked arrays: ``obs`` (dict of ``(n_envs, ...)``), ``reward (n_envs,)``,
+``done (n_envs,)`` (the episode ended with this step; the returned observation then already
+belongs to the next episode), ``mask (n_envs, n_actions)`` and a list of finished-episode
+records ``{"level", "return", "passed", "moves_used", "move_budget", "length"}``.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["EnvSpec", "VecEnv"]
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    """What environment to build. ``game`` is ``"blast"`` (the real game) or ``"toy"``."""
+
+    game: str = "blast"
+    obs_mode: str = "compact"
+    move_budget_multiplier: float = 4.0  # Sec. 4.1: the agent gets 4 x the human move limit
+    fidelity: str = "full"
+
+    def make(self, level: int, seed: int) -> Any:
+        """A Gymnasium-style environment for ``level`` (reset it with ``seed``)."""
+        if self.game == "toy":
+            from .toy_game import ToyEnv
+
+            return ToyEnv(level, move_budget_multiplier=self.move_budget_multiplier)
+        from sbi_churn.env import BlastPuzzleEnv
+
+        return BlastPuzzleEnv(
+            level=level,
+            obs_mode=self.obs_mode,
+            fidelity=self.fidelity,
+            move_budget_multiplier=self.move_budget_multiplier,
+        )
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class _EnvSlot:
+    """One environment that restarts itself on a freshly sampled level when it ends."""
+
+    def __init__(self, spec: EnvSpec, levels: list[int], seed: int) -> None:
+        self.spec = spec
+        self.levels = levels
+        self.rng = np.random.default_rng(seed)
+        self.envs: dict[int, Any] = {}  # one cached environment per level
+        self.episode_return = 0.0
+        self.length = 0
+
+    def reset(self) -> tuple[dict, np.ndarray]:
+        self.level = int(self.levels[self.rng.integers(len(self.levels))])
+        if self.level not in self.envs:
+            self.envs[self.level] = self.spec.make(self.level, 0)
+        self.env = self.envs[self.level]
+        obs, info = self.env.reset(seed=int(self.rng.integers(2**31)))
+        self.episode_return, self.length = 0.0, 0
+        return obs, np.asarray(info["action_mask"], dtype=bool)
+
+    def step(self, action: int) -> tuple[dict, float, bool, np.ndarray, dict | None]:
+        obs, reward, terminated, truncated, info = self.env.step(int(action))
+        self.episode_return += float(reward)
+        self.length += 1
+        done = bool(terminated or truncated)
+        finished = None
+        if done:
+            record = self.env.game.run_record()
+            finished = {
+                "level": self.level,
+                "return": self.episode_return,
+                "length": self.length,
+                "passed": record["passed"],
+                "moves_used": record["moves_used"],
+                "move_budget": record["move_budget"],
+                "goals_cleared_pct": record["goals_cleared"] / max(1, record["goals_required"]),
+            }
+            obs, mask = self.reset()
+        else:
+            mask = np.asarray(info["action_mask"], dtype=bool)
+        return obs, float(reward), done, mask, finished
+
+
+def _stack(obs: list[dict]) -> dict[str, np.ndarray]:
+    return {k: np.stack([o[k] for o in obs]) for k in obs[0]}
+
+
+class _Group:
+    """A slice of the environments, stepped one after the other."""
+
+    def __init__(self, spec: EnvSpec, levels: list[int], seeds: list[int]) -> None:
+        self.slots = [_EnvSlot(spec, levels, s) for s in seeds]
+
+    def reset(self):
+        out = [s.reset() for s in self.slots]
+        return [o for o, _ in out], [m for _, m in out]
+
+    def step(self, actions):
+        out = [s.step(a) for s, a in zip(self.slots, actions, strict=True)]
+        return tuple(list(x) for x in zip(*out, strict=True))
+
+
+def _worker(conn, spec: EnvSpec, levels: list[int], seeds: list[int]) -> None:
+    group = _Group(spec, levels, seeds)
+    try:
+        while True:
+            cmd, data = conn.recv()
+            if cmd == "reset":
+                conn.send(group.reset())
+            elif cmd == "step":
+                conn.send(group.step(data))
+            else:
+                break
+    except (EOFError, KeyboardInterrupt):
+        pass
+    finally:
+        conn.close()
+
+
+class VecEnv:
+    """``n_envs`` environments in ``n_workers`` subprocesses (0: all in this process).
+
+    Parameters
+    ----------
+    spec:
+        What to build.
+    levels:
+        Levels sampled (uniformly, per episode) for each new episode.
+    n_envs, n_workers:
+        Environments, and processes they are spread over.
+    seed:
+        Seeds every environment's level sampling and game seeds.
+    """
+
+    def __init__(
+        self, spec: EnvSpec, levels: list[int], n_envs: int, n_workers: int = 0, seed: int = 0
+    ) -> None:
+        self.n_envs = n_envs
+        seeds = [int(s) for s in np.random.SeedSequence(seed).generate_state(n_envs)]
+        self.local: _Group | None = None
+        self.pipes: list[Any] = []
+        self.procs: list[Any] = []
+        if n_workers <= 0:
+            self.local = _Group(spec, list(levels), seeds)
+            return
+        ctx = mp.get_context("spawn")  # no fork of a process that holds torch threads
+        for chunk in np.array_split(np.arange(n_envs), min(n_workers, n_envs)):
+            parent, child = ctx.Pipe()
+            proc = ctx.Process(
+                target=_worker,
+                args=(child, spec, list(levels), [seeds[i] for i in chunk]),
+                daemon=True,
+            )
+            proc.start()
+            child.close()
+            self.pipes.append((parent, chunk))
+            self.procs.append(proc)
+
+    def reset(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        if self.local is not None:
+            obs, masks = self.local.reset()
+        else:
+            for pipe, _ in self.pipes:
+                pipe.send(("reset", None))
+            obs, masks = [], []
+            for pipe, _ in self.pipes:
+                o, m = pipe.recv()
+                obs += o
+                masks += m
+        return _stack(obs), np.stack(masks)
+
+    def step(self, actions: np.ndarray):
+        """Step every environment; see the module docstring for what comes back."""
+        if self.local is not None:
+            obs, rewards, dones, masks, finished = self.local.step(actions)
+        else:
+            for pipe, chunk in self.pipes:
+                pipe.send(("step", actions[chunk]))
+            obs, rewards, dones, masks, finished = [], [], [], [], []
+            for pipe, _ in self.pipes:
+                o, r, d, m, f = pipe.recv()
+                obs += o
+                rewards += r
+                dones += d
+                masks += m
+                finished += f
+        return (
+            _stack(obs),
+            np.asarray(rewards, dtype=np.float32),
+            np.asarray(dones, dtype=bool),
+            np.stack(masks),
+            [f for f in finished if f is not None],
+        )
+
+    def close(self) -> None:
+        for pipe, _ in self.pipes:
+            try:
+                pipe.send(("close", None))
+            except (BrokenPipeError, OSError):
+                pass
+        for proc in self.procs:
+            proc.join(timeout=5)
+            if proc.is_alive():
+                proc.terminate()
+        self.pipes, self.procs = [], []
