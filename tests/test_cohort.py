@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sbi_churn.cohort import CohortConfig, SkillCurves, simulate_cohort
+from sbi_churn.benchmark.cohort import CohortConfig, SkillCurves, simulate_cohort
 from sbi_churn.errors import SbiChurnError
 
 
