@@ -1,0 +1,285 @@
+"""The paper's player-population simulation (Roohi et al. 2020, the "extended model").
+
+Each simulated player ``i`` has three traits, drawn once:
+
+* skill ``s_i ~ Normal(skill_mean, skill_sd)``, in units of the per-attempt noise;
+* persistence ``m_i = floor(G_i)``, ``G_i ~ Gamma`` with mean ``persistence_mean`` and shape
+  ``persistence_shape``: how many failed attempts of one level the player tolerates;
+* boredom ``b_i ~ Beta`` with mean ``boredom_mean`` and concentration ``boredom_concentration``:
+  the probability of quitting right after passing a level.
+
+Players go through the levels in order. At level ``l`` with normalised difficulty ``d_l`` an
+attempt passes when ``s_i + eps > difficulty_scale * d_l``, ``eps ~ Normal(0, 1)``, fresh per
+attempt. After each failure the skill grows by ``learning_rate`` (for good: the player learns).
+When a player's failures at a level exceed ``m_i`` the player churns (quits at that level);
+after a pass the player churns with probability ``b_i``; otherwise the player goes on to the
+next level. So the population drifts level by level toward skilled, persistent players.
+
+Per level, over the players who tried it:
+
+* ``pass_rate`` = mean of ``1 / attempts`` over players (0 for a player who never passed);
+* ``churn_rate`` = share of players who quit at that level.
+
+The simulation is vectorised over players (numpy); the loop over levels is inherent (who is
+left depends on every earlier level). Random numbers are common across parameter values: every
+draw is a fixed function of ``(seed, player, level, attempt)``, so an optimiser comparing two
+parameter vectors sees differences of the model, not of the dice.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+from scipy import special, stats
+
+__all__ = ["PopulationParams", "PopulationSimulator", "SimulationResult", "simulate_population"]
+
+
+@dataclass(frozen=True)
+class PopulationParams:
+    """Population parameters of the paper's simulation (see the module docstring).
+
+    ``boredom_concentration`` (``alpha + beta`` of the boredom Beta) and ``persistence_shape``
+    (the Gamma shape of persistence) are held fixed by the CMA-ES fit: with one pass and one
+    churn rate per level they are barely identified.
+    """
+
+    skill_mean: float = 0.3
+    skill_sd: float = 0.8
+    difficulty_scale: float = 0.9
+    learning_rate: float = 0.1
+    persistence_mean: float = 12.0
+    boredom_mean: float = 0.01
+    boredom_concentration: float = 20.0
+    persistence_shape: float = 3.0
+
+    #: Fields the optimiser searches, in the order of :meth:`to_vector`.
+    FITTED = (
+        "skill_mean",
+        "skill_sd",
+        "difficulty_scale",
+        "learning_rate",
+        "persistence_mean",
+        "boredom_mean",
+    )
+
+    def to_vector(self) -> np.ndarray:
+        """Unconstrained coordinates for CMA-ES, shape ``(6,)``.
+
+        ``[skill_mean, log skill_sd, log difficulty_scale, log learning_rate,
+        log persistence_mean, logit boredom_mean]``.
+        """
+        return np.array(
+            [
+                self.skill_mean,
+                np.log(self.skill_sd),
+                np.log(self.difficulty_scale),
+                np.log(self.learning_rate),
+                np.log(self.persistence_mean),
+                special.logit(self.boredom_mean),
+            ]
+        )
+
+    @classmethod
+    def from_vector(
+        cls, x: np.ndarray, boredom_concentration: float = 20.0, persistence_shape: float = 3.0
+    ) -> PopulationParams:
+        """Inverse of :meth:`to_vector`; the fixed fields are passed separately."""
+        x = np.asarray(x, dtype=float)
+        return cls(
+            skill_mean=float(x[0]),
+            skill_sd=float(np.exp(x[1])),
+            difficulty_scale=float(np.exp(x[2])),
+            learning_rate=float(np.exp(x[3])),
+            persistence_mean=float(np.exp(x[4])),
+            boredom_mean=float(special.expit(x[5])),
+            boredom_concentration=boredom_concentration,
+            persistence_shape=persistence_shape,
+        )
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Per-level outcome of one simulation, arrays of shape ``(n_levels,)``.
+
+    ``players`` is how many tried the level; ``pass_rate_se`` and ``churn_rate_se`` are the
+    Monte-Carlo standard errors of the two rates given who tried (``sd / sqrt(players)``), NaN
+    where nobody is left.
+    """
+
+    pass_rate: np.ndarray
+    churn_rate: np.ndarray
+    players: np.ndarray
+    pass_rate_se: np.ndarray
+    churn_rate_se: np.ndarray
+
+
+class PopulationSimulator:
+    """Simulates one population (fixed ``n_players`` and ``seed``) for any parameters.
+
+    Every draw comes from a generator keyed by ``(seed, level, block of attempts)`` and covers
+    all ``n_players``, so a player's dice do not depend on who else is still playing. With
+    ``cache`` the blocks a run needed are kept and reused by later runs (memory: ``4 *
+    n_players`` bytes per attempt of a block); results are the same with or without it.
+
+    Parameters
+    ----------
+    n_levels:
+        Length of the level sequence.
+    n_players:
+        Size of the simulated cohort at level 1.
+    seed:
+        Seed of every random draw.
+    max_attempts:
+        Cap on attempts per level (persistence is capped at ``max_attempts - 1`` failures).
+    first_block:
+        Attempts in the first two blocks of draws; later blocks double.
+    cache:
+        Keep generated blocks in memory (for repeated runs, e.g. by CMA-ES).
+    """
+
+    def __init__(
+        self,
+        n_levels: int,
+        n_players: int = 10_000,
+        seed: int = 0,
+        *,
+        max_attempts: int = 100,
+        first_block: int = 4,
+        cache: bool = True,
+    ) -> None:
+        if n_levels < 1 or n_players < 1:
+            raise ValueError("n_levels and n_players must be positive")
+        self.n_levels = n_levels
+        self.n_players = n_players
+        self.seed = seed
+        self.max_attempts = max_attempts
+        self.first_block = first_block
+        traits = np.random.default_rng([seed, 0, 0])
+        self._skill_z = traits.standard_normal(n_players)
+        self._persistence_u = traits.random(n_players)
+        self._boredom_u = traits.random(n_players)
+        # Lazily filled (level, block) -> noise; blocks are generated once and reused.
+        self._cache: dict[tuple[int, int], np.ndarray] | None = {} if cache else None
+        self._boredom_cache: dict[int, np.ndarray] | None = {} if cache else None
+
+    def block_size(self, block: int) -> int:
+        """Attempts in block ``block``: ``first_block`` twice, then doubling (4, 4, 8, 16, ...)."""
+        return self.first_block * 2 ** max(0, block - 1)
+
+    def _block(self, level: int, block: int) -> np.ndarray:
+        """Attempt noise of all players for one block of attempts, ``(n_players, size)``."""
+        rng = np.random.default_rng([self.seed, level + 1, block + 1])
+        return rng.standard_normal((self.n_players, self.block_size(block)), np.float32)
+
+    def _boredom_draw(self, level: int) -> np.ndarray:
+        """Uniform draws ``(n_players,)`` deciding boredom churn after a pass at ``level``."""
+        if self._boredom_cache is not None and level in self._boredom_cache:
+            return self._boredom_cache[level]
+        draw = np.random.default_rng([self.seed, level + 1, 0]).random(self.n_players, np.float32)
+        if self._boredom_cache is not None:
+            self._boredom_cache[level] = draw
+        return draw
+
+    def _noise(self, level: int, block: int) -> np.ndarray:
+        if self._cache is None:
+            return self._block(level, block)
+        key = (level, block)
+        if key not in self._cache:
+            self._cache[key] = self._block(level, block)
+        return self._cache[key]
+
+    def run(self, difficulty: np.ndarray, params: PopulationParams) -> SimulationResult:
+        """Simulate the cohort through levels with normalised difficulty ``(n_levels,)``."""
+        difficulty = np.asarray(difficulty, dtype=float)
+        if difficulty.shape != (self.n_levels,):
+            raise ValueError(f"difficulty has shape {difficulty.shape}, not ({self.n_levels},)")
+        p = params
+        g = np.float32(p.learning_rate)
+        skill = (p.skill_mean + p.skill_sd * self._skill_z).astype(np.float32)  # fixed traits
+        # Attempts a player may make at one level before failing out: persistence + 1.
+        shape = p.persistence_shape
+        persistence = stats.gamma.ppf(self._persistence_u, shape, scale=p.persistence_mean / shape)
+        allowed = 1 + np.minimum(np.floor(persistence), self.max_attempts - 1).astype(np.int64)
+        a = p.boredom_mean * p.boredom_concentration
+        b = (1 - p.boredom_mean) * p.boredom_concentration
+        boredom = stats.beta.ppf(self._boredom_u, a, b).astype(np.float32)
+        # Skill gained by the j-th attempt of a block, per block size.
+        steps = {}
+        active = np.arange(self.n_players)
+        n = self.n_levels
+        out = {k: np.full(n, np.nan) for k in ("pass", "churn", "pass_se", "churn_se")}
+        players = np.zeros(n, dtype=np.int64)
+        for level in range(n):
+            n_active = active.size
+            players[level] = n_active
+            if n_active == 0:
+                continue
+            threshold = np.float32(p.difficulty_scale * difficulty[level])
+            # gap: how far the noise must exceed the player's current skill to pass.
+            gap = threshold - skill[active]
+            left = allowed[active].copy()  # attempts still allowed at this level
+            attempts = np.zeros(n_active, dtype=np.int64)
+            passed = np.zeros(n_active, dtype=bool)
+            open_ = np.arange(n_active)
+            block = 0
+            while open_.size:
+                K = self.block_size(block)
+                if K not in steps:
+                    steps[K] = g * np.arange(K, dtype=np.float32)
+                noise = self._noise(level, block)[active[open_]]
+                success = noise - steps[K] > gap[open_, None]
+                if left[open_].min() < K:  # some players fail out inside this block
+                    success &= np.arange(K) < left[open_, None]
+                any_success = success.any(axis=1)
+                used = np.where(any_success, np.argmax(success, axis=1) + 1, K)
+                used = np.minimum(used, left[open_])
+                attempts[open_] += used
+                left[open_] -= used
+                passed[open_[any_success]] = True
+                # Failures before this block's next attempt raise the bar for the next block.
+                gap[open_] -= g * used
+                open_ = open_[~any_success & (left[open_] > 0)]
+                block += 1
+            bored = passed & (self._boredom_draw(level)[active] < boredom[active])
+            churned = ~passed | bored
+            rate = np.where(passed, 1.0 / np.maximum(attempts, 1), 0.0)
+            mean_rate = rate.mean()
+            mean_churn = churned.mean()
+            out["pass"][level] = mean_rate
+            out["churn"][level] = mean_churn
+            var_rate = max(float(np.dot(rate, rate)) / n_active - mean_rate**2, 0.0)
+            out["pass_se"][level] = np.sqrt(var_rate / n_active)
+            out["churn_se"][level] = np.sqrt(mean_churn * (1 - mean_churn) / n_active)
+            active = active[~churned]
+        return SimulationResult(
+            pass_rate=out["pass"],
+            churn_rate=out["churn"],
+            players=players,
+            pass_rate_se=out["pass_se"],
+            churn_rate_se=out["churn_se"],
+        )
+
+
+def simulate_population(
+    difficulty: np.ndarray,
+    params: PopulationParams,
+    n_players: int = 10_000,
+    seed: int = 0,
+    **kwargs,
+) -> SimulationResult:
+    """One simulation of ``n_players`` through levels of difficulty ``(n_levels,)``.
+
+    See the module docstring; ``kwargs`` go to :class:`PopulationSimulator`.
+    """
+    difficulty = np.asarray(difficulty, dtype=float)
+    simulator = PopulationSimulator(len(difficulty), n_players, seed, cache=False, **kwargs)
+    return simulator.run(difficulty, params)
