@@ -50,6 +50,9 @@ class MCTSConfig:
     gamma: float = 1.0  # Sec. 5.1.1: 1 vanilla, 0.9 myopic (rollout and backpropagation)
     rollout_policy: Literal["uniform", "drl"] = "uniform"  # Sec. 5.1.1: "drl" samples PPO
     reuse_subtree: bool = True  # Sec. 5.1.2: keep the subtree below the chosen action
+    # Ours: scale mean returns to [0, 1] by the smallest and largest return seen in the tree
+    # (as MuZero does), so c = sqrt(2) keeps its meaning whatever the reward weights' scale.
+    normalise_values: bool = True
 
 
 #: The paper's four variants (Section 5.1.1), by Runs-table agent name.
@@ -101,6 +104,7 @@ class Tree:
         self.reward = np.zeros(capacity, dtype=np.float64)
         self.terminal = np.zeros(capacity, dtype=bool)
         self.n_expanded = np.zeros(capacity, dtype=np.int64)
+        self.return_range = [math.inf, -math.inf]  # smallest and largest G backpropagated
         self.snapshot: list[Any] = []
         self.legal: list[np.ndarray] = []
         self.children: list[np.ndarray] = []
@@ -149,6 +153,7 @@ class Tree:
     def subtree(self, node: int) -> Tree:
         """A new tree holding ``node`` and its descendants, re-indexed, statistics kept."""
         out = Tree(capacity=max(16, self.n))
+        out.return_range = list(self.return_range)
         order = [node]
         new_index = {node: 0}
         for old in order:  # breadth first; ``order`` grows while we walk it
@@ -276,6 +281,7 @@ class MCTS:
         while node >= 0:  # backpropagate G(s_d) = r_d + gamma G(s_{d+1})
             tree.visits[node] += 1
             tree.value_sum[node] += ret
+            tree.return_range = [min(tree.return_range[0], ret), max(tree.return_range[1], ret)]
             parent = int(tree.parent[node])
             if parent >= 0:
                 ret = tree.reward[parent] + cfg.gamma * ret
@@ -284,9 +290,11 @@ class MCTS:
     def _uct_child(self, tree: Tree, node: int) -> int:
         kids = tree.expanded_children(node)
         n = tree.visits[kids]
-        score = tree.value_sum[kids] / n + self.config.exploration * np.sqrt(
-            math.log(tree.visits[node]) / n
-        )
+        q = tree.value_sum[kids] / n
+        low, high = tree.return_range
+        if self.config.normalise_values and high > low:
+            q = (q - low) / (high - low)
+        score = q + self.config.exploration * np.sqrt(math.log(tree.visits[node]) / n)
         return int(kids[np.argmax(score)])
 
     def _expand(self, tree: Tree, node: int) -> int:

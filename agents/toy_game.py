@@ -122,15 +122,17 @@ class ToyGame:
 
     def legal_actions(self) -> np.ndarray:
         """One canonical tap (the lowest index) per distinct group."""
-        labels = self._labels()
-        valid = self._valid_cells()
-        seen: set[int] = set()
-        taps = []
-        for a, (r, c) in enumerate(self._tap_cell):
-            if valid[r, c] and labels[r, c] not in seen:
-                seen.add(int(labels[r, c]))
-                taps.append(a)
-        return np.asarray(taps, dtype=np.int64)
+        rows, cols = self._tap_cell[:, 0], self._tap_cell[:, 1]
+        valid = self._valid_cells()[rows, cols]
+        labels = self._labels()[rows, cols]
+        taps = np.flatnonzero(valid)
+        _, first = np.unique(labels[taps], return_index=True)
+        return np.sort(taps[first]).astype(np.int64)
+
+    def tap_cell(self, action: int) -> tuple[int, int]:
+        """The board cell ``(row from the bottom, column)`` that tap ``action`` lands on."""
+        r, c = self._tap_cell[int(action)]
+        return int(r), int(c)
 
     def snapshot(self) -> ToySnapshot:
         return ToySnapshot(

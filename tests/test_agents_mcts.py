@@ -1,0 +1,123 @@
+"""MCTS: finds a known win, keeps the chosen subtree, never peeks at the real game's draws."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sbi_churn.agents.mcts import MCTS, VARIANTS, MCTSConfig
+from sbi_churn.agents.toy_game import ToyGame
+
+# Row 0 is the bottom. The only sure win within 2 moves: tap the colour-1 pair in column 1; the
+# 0 above it falls into row 0 and joins 0 0 0 0, which the second tap clears (goal: 4 zeros).
+# Decoys: the 0-pair on the right (2 units now, then a win only if a spawn happens to be 0) and
+# the colour-3 pair on the left (no progress).
+WIN_BOARD = np.array(
+    [
+        [0, 1, 0, 0],
+        [3, 1, 4, 8],
+        [3, 0, 6, 7],
+    ]
+)
+
+
+def _win_game(seed: int) -> ToyGame:
+    return ToyGame(WIN_BOARD, seed=seed, move_budget=2, goal_units=4, n_colours=9)
+
+
+@pytest.mark.parametrize("variant", ["mcts-vanilla", "mcts-myopic"])
+def test_mcts_finds_the_known_winning_tap_sequence_on_a_tiny_level(variant):
+    for seed in range(5):
+        game = _win_game(seed)
+        planner = MCTS(_win_game(0), VARIANTS[variant], seed=seed)
+        first = planner.plan(game)
+        assert game.tap_cell(first)[1] == 1 and WIN_BOARD[game.tap_cell(first)] == 1
+        while not game.done:
+            action = planner.plan(game)
+            game.step(action)
+            planner.advance(action, game)
+        assert game.passed and game.moves_used == 2
+
+
+def test_random_play_rarely_wins_the_tiny_level():
+    # The check above means something only if the level is not won by chance: one of three
+    # first taps is right, so random play wins about a third of the time (plus spawn luck).
+    rng = np.random.default_rng(0)
+    wins = 0
+    for seed in range(300):
+        game = _win_game(seed)
+        while not game.done:
+            legal = game.legal_actions()
+            game.step(int(legal[rng.integers(legal.size)]))
+        wins += game.passed
+    rate = wins / 300
+    assert rate < 0.5  # about 1/3 + (1/3)(1/9); 0.5 is > 5 standard errors (0.027) above
+
+
+def test_subtree_reuse_keeps_the_chosen_childs_statistics():
+    board = np.random.default_rng(3).integers(0, 3, size=(5, 5))
+    game = ToyGame(board, seed=1, move_budget=8, goal_units=12, n_colours=3)
+    planner = MCTS(
+        ToyGame(board, seed=0, move_budget=8, goal_units=12), MCTSConfig(iterations=60), seed=4
+    )
+    action = planner.plan(game)
+    tree = planner.tree
+    kids = tree.expanded_children(0)
+    child = int(kids[tree.action[kids] == action][0])
+    grandchildren = {
+        int(tree.action[g]): (int(tree.visits[g]), float(tree.value_sum[g]))
+        for g in tree.expanded_children(child)
+    }
+    visits, value = int(tree.visits[child]), float(tree.value_sum[child])
+
+    game.step(action)
+    planner.advance(action, game)
+    new = planner.tree
+    assert new.visits[0] == visits and new.value_sum[0] == pytest.approx(value)
+    kept = {
+        int(new.action[g]): (int(new.visits[g]), float(new.value_sum[g]))
+        for g in new.expanded_children(0)
+    }
+    assert kept, "the real spawns removed every planned continuation; pick another seed"
+    for a, stats in kept.items():
+        assert stats == pytest.approx(grandchildren[a])
+    # Children that are not legal in the real state are gone; the rest can still be expanded.
+    assert set(new.legal[0].tolist()) == set(game.legal_actions().tolist())
+    assert planner.plan(game) in set(game.legal_actions().tolist())
+
+
+def test_planner_never_peeks_at_the_real_games_future_spawns():
+    board = np.random.default_rng(7).integers(0, 3, size=(5, 5))
+    choices, visit_counts = [], []
+    for real_seed in (11, 12345):  # same state, different future draws of the real game
+        real = ToyGame(board, seed=real_seed, move_budget=6, goal_units=10)
+        planner = MCTS(
+            ToyGame(board, seed=99, move_budget=6, goal_units=10), MCTSConfig(iterations=60), seed=5
+        )
+        choices.append(planner.plan(real))
+        visit_counts.append(planner.tree.visits[: planner.tree.n].copy())
+    assert choices[0] == choices[1]
+    np.testing.assert_array_equal(visit_counts[0], visit_counts[1])
+
+
+def test_planning_leaves_the_real_game_untouched():
+    board = np.random.default_rng(2).integers(0, 3, size=(5, 5))
+    real = ToyGame(board, seed=3, move_budget=6, goal_units=10)
+    before = real.snapshot()
+    MCTS(
+        ToyGame(board, seed=0, move_budget=6, goal_units=10), MCTSConfig(iterations=30), seed=1
+    ).plan(real)
+    after = real.snapshot()
+    np.testing.assert_array_equal(before.board, after.board)
+    assert before.rng_state == after.rng_state and before.moves_used == after.moves_used
+
+
+def test_the_four_variants_differ_only_by_rollout_policy_and_gamma():
+    assert {(c.rollout_policy, c.gamma) for c in VARIANTS.values()} == {
+        ("uniform", 1.0),
+        ("drl", 1.0),
+        ("uniform", 0.9),
+        ("drl", 0.9),
+    }
+    for c in VARIANTS.values():
+        assert (c.iterations, c.rollout_moves) == (200, 10)
+        assert c.exploration == pytest.approx(2**0.5)
