@@ -1,1 +1,54 @@
-"""The blast puzzle game: pymunk physics behind a Gymnasium interface, and the level ladder."""
+"""The blast puzzle game: pymunk physics behind a Gymnasium interface, and the level ladder.
+
+An open stand-in for the paper's Angry Birds Dream Blast (Roohi et al. 2021, Section 4.1).
+
+- :class:`BlastGame` (:mod:`.game`): the game without Gymnasium: ``step(tap)``,
+  ``action_mask()``, ``legal_actions()``, ``snapshot()`` / ``restore(snapshot, seed)`` for tree
+  search, ``fidelity="full" | "planning"`` (:data:`.physics.FIDELITIES`).
+- :class:`BlastPuzzleEnv` (:mod:`.gym_env`), registered as ``"sbi_churn/BlastPuzzle-v0"`` when
+  this package is imported.
+- Levels (:mod:`.levels`): :class:`Level`, :func:`load_level`, :class:`LevelError`; the ladder
+  (:mod:`.ladder`): :func:`ladder`, :func:`generate_ladder`, :func:`write_ladder`.
+- Reference policies (:mod:`.policies`).
+
+Additions beyond the agreed interface: ``BlastGame.reset(seed)``, ``legal_targets()``,
+``resolve_tap(a)``, ``tap_items()``, ``group_labels()``, ``goals_left``, ``goal_counts``,
+``moves_left``, ``restore(..., reseed=)`` as an alias of ``seed``; ``BlastPuzzleEnv`` takes
+``render_size`` (the people's frame, default 480 px). In compact mode ``image`` is
+``Box(0, 1, (11, 16, 16), float32)``, channels first.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+from .game import N_ACTIONS, BlastGame, GameOverError, GameSnapshot, RewardWeights
+from .gym_env import ENV_ID, BlastPuzzleEnv
+from .ladder import LADDER_SEED, N_LEVELS, generate_ladder, is_spike, ladder, write_ladder
+from .levels import Goal, Level, LevelError, load_level, write_level
+from .physics import FIDELITIES
+
+__all__ = [
+    "ENV_ID",
+    "FIDELITIES",
+    "LADDER_SEED",
+    "N_ACTIONS",
+    "N_LEVELS",
+    "BlastGame",
+    "BlastPuzzleEnv",
+    "GameOverError",
+    "GameSnapshot",
+    "Goal",
+    "Level",
+    "LevelError",
+    "RewardWeights",
+    "generate_ladder",
+    "is_spike",
+    "ladder",
+    "load_level",
+    "write_ladder",
+    "write_level",
+]
+
+if ENV_ID not in gym.registry:
+    gym.register(id=ENV_ID, entry_point="sbi_churn.env.gym_env:BlastPuzzleEnv")

@@ -1,0 +1,176 @@
+"""What a move does to the board: item kinds, touching groups, and booster blasts.
+
+Items are circles of radius R (:data:`sbi_churn.env.physics.RADIUS`). Two items *touch* when
+their centres are closer than ``TOUCH = 2.2 R`` (10 % slack over contact, so a settled pile's
+neighbours touch and its diagonal neighbours, 2.83 R apart, do not).
+
+Boosters (made where the tap was, from a popped group of ``s`` bubbles):
+
+- ``s >= 5``: a *rocket*, horizontal or vertical at random: clears a line 2 R wide.
+- ``s >= 7``: a *bomb*: clears every item within ``BOMB_RADIUS = 5 R``.
+- ``s >= 9``: a *colour bomb*: clears every bubble of the group's colour.
+
+Tapping a booster fires it together with every booster touching it (a combination, fired at
+the tapped booster's position): k combined boosters widen rockets to both directions and
+``(1 + (k - 1) / 2)`` times their width, widen the bomb radius by the same factor, and each
+non-colour-bomb booster combined with a colour bomb adds the board's most common other colour.
+Boosters hit by a blast fire on their own (chain reactions).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .physics import RADIUS
+
+__all__ = [
+    "BALLOON",
+    "BOMB",
+    "BOOSTERS",
+    "BUBBLE",
+    "COLOR_BOMB",
+    "CRATE",
+    "KIND_NAMES",
+    "ROCKET",
+    "blast",
+    "booster_for",
+    "touched_by",
+    "touching_groups",
+    "touching_pairs",
+]
+
+BUBBLE, BALLOON, CRATE, ROCKET, BOMB, COLOR_BOMB = range(6)
+KIND_NAMES = ("bubble", "balloon", "crate", "rocket", "bomb", "color_bomb")
+BOOSTERS = (ROCKET, BOMB, COLOR_BOMB)
+TOUCH = 2.2 * RADIUS
+TOUCH2 = TOUCH * TOUCH
+BOMB_RADIUS = 5.0 * RADIUS
+ROCKET_MIN, BOMB_MIN, COLOR_BOMB_MIN = 5, 7, 9
+
+
+def booster_for(group_size: int) -> int | None:
+    """The booster kind a popped group of ``group_size`` bubbles makes, or None."""
+    if group_size >= COLOR_BOMB_MIN:
+        return COLOR_BOMB
+    if group_size >= BOMB_MIN:
+        return BOMB
+    if group_size >= ROCKET_MIN:
+        return ROCKET
+    return None
+
+
+def _components(n: int, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """Connected-component labels ``(n,)`` of the graph with edges (i, j), by union-find."""
+    parent = list(range(n))
+    for a, b in zip(i.tolist(), j.tolist(), strict=True):
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        while parent[b] != b:
+            parent[b] = parent[parent[b]]
+            b = parent[b]
+        if a != b:
+            parent[max(a, b)] = min(a, b)
+    for k in range(n):
+        parent[k] = parent[parent[k]]
+    return np.asarray(parent)
+
+
+def touching_pairs(pos: np.ndarray) -> np.ndarray:
+    """All pairs ``(p, 2)`` of items closer than :data:`TOUCH`, ``i < j`` (a k-d tree query)."""
+    return cKDTree(pos).query_pairs(TOUCH, output_type="ndarray")
+
+
+def touching_groups(pairs: np.ndarray, kind: np.ndarray, color: np.ndarray) -> np.ndarray:
+    """Group label per item ``(n,)``: bubbles in a same-colour touching group of >= 2 share a
+    label (the group's lowest item index); every other item has label -1. ``pairs`` from
+    :func:`touching_pairs`."""
+    n = len(kind)
+    labels = np.full(n, -1, dtype=np.int64)
+    i, j = pairs[:, 0], pairs[:, 1]
+    keep = (kind[i] == BUBBLE) & (kind[j] == BUBBLE) & (color[i] == color[j])
+    if not keep.any():
+        return labels
+    comp = _components(n, i[keep], j[keep])
+    sizes = np.bincount(comp, minlength=n)
+    in_group = sizes[comp] >= 2
+    labels[in_group] = comp[in_group]
+    return labels
+
+
+def touched_by(pairs: np.ndarray, members: np.ndarray) -> np.ndarray:
+    """Mask ``(n,)`` of items touching at least one item of the mask ``members``."""
+    out = np.zeros(len(members), dtype=bool)
+    i, j = pairs[:, 0], pairs[:, 1]
+    out[j[members[i]]] = True
+    out[i[members[j]]] = True
+    return out
+
+
+def _touching_boosters(pairs: np.ndarray, kind: np.ndarray, start: int) -> np.ndarray:
+    """Indices of the boosters connected to ``start`` through touching boosters."""
+    is_booster = kind >= ROCKET
+    both = pairs[is_booster[pairs[:, 0]] & is_booster[pairs[:, 1]]]
+    reach = np.zeros(len(kind), dtype=bool)
+    reach[start] = True
+    while True:
+        grown = reach | touched_by(both, reach)
+        if grown.sum() == reach.sum():
+            return np.flatnonzero(reach)
+        reach = grown
+
+
+def _area(pos, kind, color, at, kinds, aux_dirs, colors, k):
+    """Items hit by boosters ``kinds`` fired together (k of them) at position ``at``."""
+    hit = np.zeros(len(kind), dtype=bool)
+    widen = 1.0 + 0.5 * (k - 1)
+    dx = np.abs(pos[:, 0] - at[0])
+    dy = np.abs(pos[:, 1] - at[1])
+    for kd, direction in zip(kinds, aux_dirs, strict=True):
+        if kd == ROCKET:
+            half = RADIUS * widen
+            if k > 1 or direction == 0:
+                hit |= dy < half
+            if k > 1 or direction == 1:
+                hit |= dx < half
+        elif kd == BOMB:
+            hit |= dx * dx + dy * dy < (BOMB_RADIUS * widen) ** 2
+    for c in colors:
+        hit |= (kind == BUBBLE) & (color == c)
+    return hit
+
+
+def blast(
+    pos: np.ndarray,
+    kind: np.ndarray,
+    color: np.ndarray,
+    aux: np.ndarray,
+    pairs: np.ndarray,
+    start: int,
+) -> tuple[np.ndarray, int]:
+    """Fire the booster ``start`` with the boosters touching it, then any chain reactions.
+
+    Returns ``(hit, fired)``: a bool mask ``(n,)`` of every item the blasts reached (fired
+    boosters included) and how many boosters fired.
+    """
+    combo = _touching_boosters(pairs, kind, start)
+    k = len(combo)
+    combo_colors = [int(color[i]) for i in combo if kind[i] == COLOR_BOMB]
+    if combo_colors and k > len(combo_colors):
+        # Each other booster in a colour-bomb combination adds the most common other colour.
+        bubbles = color[(kind == BUBBLE) & ~np.isin(color, combo_colors)]
+        extra = np.argsort(-np.bincount(bubbles, minlength=6), kind="stable")
+        combo_colors += [int(c) for c in extra[: k - len(combo_colors)]]
+    hit = _area(pos, kind, color, pos[start], kind[combo], aux[combo], combo_colors, k)
+    fired = np.zeros(len(kind), dtype=bool)
+    fired[combo] = True
+    hit[combo] = True
+    while True:
+        chain = np.flatnonzero(hit & ~fired & (kind >= ROCKET))
+        if len(chain) == 0:
+            return hit, int(fired.sum())
+        for i in chain.tolist():
+            colors = [int(color[i])] if kind[i] == COLOR_BOMB else []
+            hit |= _area(pos, kind, color, pos[i], kind[i : i + 1], aux[i : i + 1], colors, 1)
+            fired[i] = True

@@ -1,0 +1,383 @@
+"""The blast puzzle game itself, without Gymnasium: :class:`BlastGame`.
+
+A move is a tap ``a`` in ``0..1023`` on a 32 x 32 grid over the playfield (row ``a // 32``
+from the top, column ``a % 32`` from the left, the tap at the centre of its cell). The tap
+selects the item nearest to it if that item is a *target* (a bubble in a same-colour touching
+group of >= 2, or a booster), otherwise the nearest target, as in the paper (Section 4.1:
+"the closest available match or booster"). Every tap is one move.
+
+One move: pop the group (or fire the booster, see :mod:`sbi_churn.env.effects`); a group of
+>= 5 leaves a booster where it was tapped; crates touching a popped bubble lose a hit point,
+balloons touching a popped bubble of their colour pop; boosters' blasts pop every bubble and
+balloon they reach and hit every crate once. Every removed item respawns as a bubble on top of
+its column, colour drawn from the level's spawn weights; the pile settles under gravity
+(:mod:`sbi_churn.env.physics`). If then no target is left the bubbles' colours are reshuffled,
+free. The level is passed when every goal is met within ``move_budget`` moves.
+
+Randomness (spawn colours, spawn jitter, rocket directions, reshuffles) comes only from the
+game's generator, seeded by ``seed``; the starting board comes from the level's own seed, so
+every episode of a level starts on the same board.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sbi_churn.errors import SbiChurnError
+
+from . import effects as fx
+from .board import initial_board
+from .levels import Level, load_level
+from .physics import FIDELITIES, RADIUS, Pile
+
+__all__ = ["N_ACTIONS", "BlastGame", "GameOverError", "GameSnapshot", "RewardWeights"]
+
+N_ACTIONS = 1024
+GRID = 32
+
+
+class GameOverError(SbiChurnError, RuntimeError):
+    """A move was asked of a game that has ended; start a new one (or ``reset``)."""
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """The paper's reward terms (Section 4.1), one weight each.
+
+    Per move: ``move`` (a small penalty), ``goal_progress`` times the share of the level's goal
+    units this move cleared (so a whole level is worth at most ``goal_progress``),
+    ``obstacle`` per crate hit or balloon popped; at the end ``win`` plus ``win_moves_left``
+    times the share of the budget left, or ``lose``.
+    """
+
+    move: float = -0.01
+    goal_progress: float = 1.0
+    obstacle: float = 0.02
+    win: float = 1.0
+    win_moves_left: float = 0.5
+    lose: float = -1.0
+
+
+@dataclass(frozen=True, slots=True)
+class GameSnapshot:
+    """Everything that determines a game's future given its generator: picklable arrays.
+
+    ``pos`` ``(n, 2)`` px; ``kind``, ``color``, ``hp``, ``aux`` ``(n,)`` int8 (see
+    :mod:`~sbi_churn.env.effects`); ``progress`` ``(n_goals,)`` uncapped goal units done;
+    ``rng_state`` the generator's ``bit_generator.state``.
+    """
+
+    pos: np.ndarray
+    kind: np.ndarray
+    color: np.ndarray
+    hp: np.ndarray
+    aux: np.ndarray
+    progress: np.ndarray
+    moves_used: int
+    passed: bool
+    done: bool
+    rng_state: dict
+
+
+class BlastGame:
+    """One play of one level. See the module docstring for the rules.
+
+    Parameters
+    ----------
+    level: a :class:`Level`, a level dict or a path to a level JSON file.
+    seed: seeds the game's generator (spawns, rocket directions, reshuffles).
+    move_budget: moves allowed; default the level's human ``move_limit``.
+    fidelity: ``"full"`` or ``"planning"`` physics (:data:`~sbi_churn.env.physics.FIDELITIES`);
+        may be changed between moves.
+    reward_weights: the reward terms.
+    """
+
+    def __init__(
+        self,
+        level,
+        seed: int,
+        move_budget: int | None = None,
+        fidelity: str = "full",
+        reward_weights: RewardWeights | None = None,
+    ) -> None:
+        self.level: Level = load_level(level)
+        if fidelity not in FIDELITIES:
+            raise ValueError(f"fidelity is {fidelity!r}; expected one of {list(FIDELITIES)}")
+        self.fidelity = fidelity
+        self.move_budget = int(self.level.move_limit if move_budget is None else move_budget)
+        if self.move_budget < 1:
+            raise ValueError(f"move_budget is {self.move_budget}; expected >= 1")
+        self.reward_weights = reward_weights or RewardWeights()
+        lv = self.level
+        self.width = lv.columns * 2 * RADIUS + 0.5 * RADIUS
+        self.height = lv.rows * 2 * RADIUS
+        self._start = initial_board(lv, self.width, self.height)
+        self.n_items = len(self._start[1])
+        self.pile = Pile(self.n_items, self.width, self.height)
+        cols = (np.arange(N_ACTIONS) % GRID + 0.5) * self.width / GRID
+        rows = self.height - (np.arange(N_ACTIONS) // GRID + 0.5) * self.height / GRID
+        self.tap_points = np.stack([cols, rows], axis=1)  # (1024, 2) px
+        self._tap_points_x2 = -2.0 * self.tap_points
+        self._weights_cdf = np.cumsum(lv.spawn_weights) / sum(lv.spawn_weights)
+        self._goal_color = np.array(
+            [lv.colors.index(g.color) if g.type == "color" else -1 for g in lv.goals]
+        )
+        self._goal_type = [g.type for g in lv.goals]
+        self._goal_count = np.array([g.count for g in lv.goals])
+        self.goals_required = int(self._goal_count.sum())
+        self.reset(seed)
+
+    # ----------------------------------------------------------------- state
+    def reset(self, seed: int) -> None:
+        """Start a new play of the level on its starting board, generator seeded by ``seed``."""
+        pos, kind, color, hp = self._start
+        self.pos, self.kind, self.color, self.hp = pos.copy(), kind.copy(), color.copy(), hp.copy()
+        self.aux = np.zeros(self.n_items, dtype=np.int8)
+        self.progress = np.zeros(len(self._goal_count), dtype=np.int64)
+        self.moves_used = 0
+        self.passed = False
+        self.done = False
+        self.rng = np.random.default_rng(seed)
+        self._labels = None
+
+    def snapshot(self) -> GameSnapshot:
+        """The game's state as a :class:`GameSnapshot` (a few µs: array copies)."""
+        return GameSnapshot(
+            self.pos.copy(),
+            self.kind.copy(),
+            self.color.copy(),
+            self.hp.copy(),
+            self.aux.copy(),
+            self.progress.copy(),
+            self.moves_used,
+            self.passed,
+            self.done,
+            self.rng.bit_generator.state,
+        )
+
+    def restore(
+        self, snapshot: GameSnapshot, seed: int | None = None, *, reseed: int | None = None
+    ) -> None:
+        """Bring the game back to ``snapshot``. With ``seed`` (alias ``reseed``) not None the
+        generator is reseeded instead of restored, so a planner simulating from a snapshot
+        never sees the real game's future draws. Restoring the same snapshot (and seed) and
+        playing the same taps gives bit-identical results, and so does the original game."""
+        s = snapshot
+        self.pos, self.kind, self.color = s.pos.copy(), s.kind.copy(), s.color.copy()
+        self.hp, self.aux, self.progress = s.hp.copy(), s.aux.copy(), s.progress.copy()
+        self.moves_used, self.passed, self.done = s.moves_used, s.passed, s.done
+        seed = reseed if seed is None else seed
+        if seed is None:
+            self.rng.bit_generator.state = s.rng_state
+        else:
+            self.rng = np.random.default_rng(seed)
+        self._labels = None
+
+    @property
+    def goals_cleared(self) -> int:
+        """Goal units done, each goal capped at its count."""
+        return int(np.minimum(self.progress, self._goal_count).sum())
+
+    @property
+    def goal_counts(self) -> np.ndarray:
+        """Goal units required per goal, ``(n_goals,)``."""
+        return self._goal_count
+
+    @property
+    def goals_left(self) -> np.ndarray:
+        """Goal units still to do per goal, ``(n_goals,)``."""
+        return np.maximum(self._goal_count - self.progress, 0)
+
+    @property
+    def moves_left(self) -> int:
+        return self.move_budget - self.moves_used
+
+    def run_record(self) -> dict:
+        """What a Runs-table row needs from this play."""
+        return {
+            "passed": bool(self.passed),
+            "moves_used": int(self.moves_used),
+            "move_budget": int(self.move_budget),
+            "goals_required": self.goals_required,
+            "goals_cleared": self.goals_cleared,
+        }
+
+    # ----------------------------------------------------------------- targets
+    def group_labels(self) -> np.ndarray:
+        """Per item ``(n,)``: its touching group's label (>= 0) or -1 (cached per state)."""
+        if self._labels is None:
+            self._pairs = fx.touching_pairs(self.pos)
+            self._labels = fx.touching_groups(self._pairs, self.kind, self.color)
+            self._taps = None
+        return self._labels
+
+    def tap_items(self) -> np.ndarray:
+        """The item nearest to each tap point ``(1024,)`` (cached per state)."""
+        self.group_labels()
+        if self._taps is None:
+            self._taps = self._nearest(self._tap_points_x2)
+        return self._taps
+
+    def _nearest(self, points_x2: np.ndarray) -> np.ndarray:
+        """Nearest item to each point, given ``-2 * points`` ``(m, 2)``: argmin of
+        ``|p|^2 - 2 t.p`` by one small matrix product (3x faster than a k-d tree here)."""
+        score = points_x2 @ self.pos.T
+        score += (self.pos * self.pos).sum(1)
+        return score.argmin(axis=1)
+
+    def target_mask(self) -> np.ndarray:
+        """Items a tap can act on ``(n,)``: bubbles in a group of >= 2, and boosters."""
+        return (self.group_labels() >= 0) | (self.kind >= fx.ROCKET)
+
+    def action_mask(self) -> np.ndarray:
+        """``(1024,)`` bool: taps whose nearest item is a target (a valid group or booster)."""
+        return self.target_mask()[self.tap_items()]
+
+    def legal_actions(self) -> np.ndarray:
+        """One canonical tap per distinct group or booster, ascending ``int64``.
+
+        The tap is the cell holding the centre of the target's lowest-index item whose cell
+        maps back to that target (so every legal action is also ``action_mask()``-true)."""
+        return self.legal_targets()[0]
+
+    def legal_targets(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`legal_actions` and, for each, the item ``(m,)`` its tap acts on."""
+        labels = self.group_labels()
+        target = np.flatnonzero(self.target_mask())
+        key = np.where(labels[target] >= 0, labels[target], target)  # group label or booster id
+        cells = self._cell_of(self.pos[target])
+        hit = self._nearest(self._tap_points_x2[cells])
+        hit_key = np.where(labels[hit] >= 0, labels[hit], hit)
+        ok = hit_key == key
+        _, first = np.unique(key[ok], return_index=True)
+        cells, hit = cells[ok][first], hit[ok][first]
+        order = np.argsort(cells)
+        return cells[order], hit[order]
+
+    def _cell_of(self, points: np.ndarray) -> np.ndarray:
+        col = np.clip((points[:, 0] / self.width * GRID).astype(np.int64), 0, GRID - 1)
+        row = np.clip(
+            ((self.height - points[:, 1]) / self.height * GRID).astype(np.int64), 0, GRID - 1
+        )
+        return row * GRID + col
+
+    def resolve_tap(self, action: int) -> tuple[int, bool]:
+        """The item a tap acts on, and whether the tap missed (snapped to the nearest target)."""
+        targets = self.target_mask()
+        d2 = ((self.pos - self.tap_points[action]) ** 2).sum(-1)
+        nearest = int(d2.argmin())
+        if targets[nearest]:
+            return nearest, False
+        return int(np.where(targets, d2, np.inf).argmin()), True
+
+    # ----------------------------------------------------------------- a move
+    def step(self, action: int) -> tuple[float, bool, dict]:
+        """Play one move (a tap ``0..1023``); return ``(reward, done, info)``."""
+        if self.done:
+            raise GameOverError("this game has ended; call reset(seed) before another move")
+        action = int(action)
+        if not 0 <= action < N_ACTIONS:
+            raise ValueError(f"action is {action}; expected a tap in 0..{N_ACTIONS - 1}")
+        self._reshuffle_until_playable()  # no-op (no draw) on a playable board
+        t, snapped = self.resolve_tap(action)
+        kind, color, pos = self.kind, self.color, self.pos
+        popped = np.zeros(self.n_items, dtype=bool)  # bubbles and balloons popped
+        crate_hit = np.zeros(self.n_items, dtype=bool)
+        remove = np.zeros(self.n_items, dtype=bool)
+        made, fired = None, 0
+        if kind[t] == fx.BUBBLE:
+            members = self.group_labels() == self.group_labels()[t]
+            c = color[t]
+            near = fx.touched_by(self._pairs, members)
+            popped = members.copy()
+            popped |= near & (kind == fx.BALLOON) & (color == c)
+            crate_hit = near & (kind == fx.CRATE)
+            remove = popped.copy()
+            made = fx.booster_for(int(members.sum()))
+        else:
+            hit, fired = fx.blast(pos, kind, color, self.aux, self._pairs, t)
+            popped = hit & ((kind == fx.BUBBLE) | (kind == fx.BALLOON))
+            crate_hit = hit & (kind == fx.CRATE)
+            remove = hit.copy()  # bubbles, balloons and the fired boosters
+        self.hp[crate_hit] -= 1
+        broken = crate_hit & (self.hp <= 0)
+        remove |= broken
+        before = self.goals_cleared
+        for g, gtype in enumerate(self._goal_type):
+            if gtype == "color":
+                of_color = popped & (kind == fx.BUBBLE) & (color == self._goal_color[g])
+                self.progress[g] += int(of_color.sum())
+            elif gtype == "crate":
+                self.progress[g] += int(broken.sum())
+            else:
+                self.progress[g] += int((popped & (kind == fx.BALLOON)).sum())
+        info = {
+            "popped": int((popped & (kind == fx.BUBBLE)).sum()),
+            "balloons_popped": int((popped & (kind == fx.BALLOON)).sum()),
+            "crates_hit": int(crate_hit.sum()),
+            "crates_broken": int(broken.sum()),
+            "boosters_fired": fired,
+            "booster_made": None,
+            "snapped": snapped,
+            "target_kind": fx.KIND_NAMES[kind[t]],
+        }
+        if made is not None:
+            remove[t] = False
+            kind[t], self.aux[t] = made, self.rng.integers(2)
+            info["booster_made"] = fx.KIND_NAMES[made]
+        self._respawn(np.flatnonzero(remove))
+        self.pos = self.pile.settle(self.pos, FIDELITIES[self.fidelity])
+        self._labels = None
+        info["settle_steps"] = self.pile.steps_taken
+        info["reshuffles"] = self._reshuffle_until_playable()
+        self.moves_used += 1
+        cleared = self.goals_cleared - before
+        w = self.reward_weights
+        reward = w.move + w.goal_progress * cleared / self.goals_required
+        reward += w.obstacle * (info["crates_hit"] + info["balloons_popped"])
+        if cleared or info["crates_hit"] or info["balloons_popped"]:
+            self.passed = bool((self.progress >= self._goal_count).all())
+        if self.passed:
+            reward += w.win + w.win_moves_left * self.moves_left / self.move_budget
+            self.done = True
+        elif self.moves_used >= self.move_budget:
+            reward += w.lose
+            self.done = True
+        info["goal_progress"] = cleared
+        info.update(self.run_record())
+        return float(reward), self.done, info
+
+    def _respawn(self, slots: np.ndarray) -> None:
+        """Turn removed items into new bubbles stacked on top of their columns."""
+        if len(slots) == 0:
+            return
+        rng, pos = self.rng, self.pos
+        self.color[slots] = np.searchsorted(self._weights_cdf, rng.random(len(slots)), "right")
+        jitter = rng.uniform(-0.15 * RADIUS, 0.15 * RADIUS, len(slots))
+        self.kind[slots], self.hp[slots], self.aux[slots] = fx.BUBBLE, 0, 0
+        staying = np.ones(self.n_items, dtype=bool)
+        staying[slots] = False
+        for k, i in enumerate(slots[np.argsort(pos[slots, 1], kind="stable")].tolist()):
+            x = min(max(pos[i, 0] + jitter[k], RADIUS), self.width - RADIUS)
+            column = staying & (np.abs(pos[:, 0] - x) < 1.8 * RADIUS)
+            top = pos[column, 1].max() if column.any() else -RADIUS
+            pos[i] = (x, top + 2 * RADIUS + 0.5)
+            staying[i] = True
+
+    def _reshuffle_until_playable(self) -> int:
+        """Shuffle bubble colours (no move spent) until a target exists; return how many times."""
+        shuffles = 0
+        while not self.target_mask().any():
+            bubbles = np.flatnonzero(self.kind == fx.BUBBLE)
+            shuffles += 1
+            if shuffles <= 20:
+                self.color[bubbles] = self.color[self.rng.permutation(bubbles)]
+            else:  # a board no shuffle fixes: paint a bubble's nearest bubble its colour
+                i = bubbles[0]
+                d2 = ((self.pos[bubbles] - self.pos[i]) ** 2).sum(-1)
+                d2[0] = np.inf
+                self.color[bubbles[int(d2.argmin())]] = self.color[i]
+            self._labels = None
+        return shuffles

@@ -1,0 +1,157 @@
+"""The physics of the blast puzzle: a fixed pool of circles in a walled box, under gravity.
+
+Why it is built this way (speed and exact replay, see DESIGN.md's speed notes):
+
+- The pool never changes. A popped item is not removed from the pymunk space; its body is
+  teleported to its respawn position above the pile and given a new role by the game. Adding
+  and removing bodies costs ~1.7 ms a move in Python; moving them with ``pymunk.batch`` ~5 µs.
+- The broad phase is pymunk's spatial hash, which rebuilds its table every step by iterating a
+  handle set that never changes; so collision order, and hence the solver's result, is a pure
+  function of the positions.
+- Every move starts from a *canonical* state: the contact cache (warm-start impulses) is
+  purged by moving all bodies apart for ``PURGE_STEPS`` steps, then positions are written back
+  with zero velocity. A move therefore depends only on the positions at its start, so a
+  snapshot is just the positions (plus the game's arrays) and restoring it replays the game
+  bit for bit, without ``Space.copy()`` (16.5 ms) or pickling.
+
+Units: pixels and seconds, y pointing up, floor at y = 0, walls at x = 0 and x = width.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+import pymunk.batch as pb
+
+__all__ = ["FIDELITIES", "RADIUS", "Pile", "SettleSettings"]
+
+RADIUS = 20.0  # px, every item is a circle of this radius
+GRAVITY = 2000.0  # px/s^2
+FRICTION = 1.0  # high friction locks piles, halving settle steps against 0.3
+WALL = 2 * RADIUS  # px, half-thickness of the floor and side walls
+PURGE_STEPS = 2  # collision_persistence = 1, so two separated steps empty the contact cache
+_F = pb.BodyFields
+
+
+@dataclass(frozen=True)
+class SettleSettings:
+    """How a move's physics is run until the pile is at rest.
+
+    ``dt`` (s) per step, ``iterations`` of the contact solver, stop once every speed is below
+    ``rest_speed`` (px/s) after at least ``min_steps``, never more than ``max_steps``.
+    """
+
+    dt: float
+    iterations: int
+    rest_speed: float
+    min_steps: int
+    max_steps: int
+
+
+#: "full": the game as people see it. "planning": for tree search only, about a quarter of the
+#: steps: a coarser solver, a looser rest test and a hard cap of 8 steps. Bodies still falling
+#: at the cap stop where they are (every move starts from rest), so a planner's board may hang
+#: a little looser than the real one; benchmarks/bench_env.py measures how often the two agree.
+FIDELITIES: dict[str, SettleSettings] = {
+    "full": SettleSettings(dt=1 / 30, iterations=5, rest_speed=15.0, min_steps=2, max_steps=90),
+    "planning": SettleSettings(dt=1 / 30, iterations=3, rest_speed=40.0, min_steps=2, max_steps=8),
+}
+INITIAL = SettleSettings(dt=1 / 30, iterations=8, rest_speed=5.0, min_steps=5, max_steps=300)
+
+
+class Pile:
+    """``n`` circle bodies of radius :data:`RADIUS` in a box ``width`` px wide.
+
+    The side walls reach 4 box heights up so respawned items can wait above the playfield.
+    Bodies have infinite moment (circles do not spin), so a body's state is its position
+    and velocity; between moves every velocity is zero.
+    """
+
+    def __init__(self, n: int, width: float, height: float) -> None:
+        self.n = n
+        self.width = width
+        self.height = height
+        space = pymunk.Space()
+        space.gravity = (0.0, -GRAVITY)
+        space.damping = 0.2
+        space.collision_persistence = 1
+        # Spatial hash before any shape is added: its handle set then never changes.
+        space.use_spatial_hash(2 * RADIUS, max(64, 8 * n))
+        top = 4 * height + 4 * RADIUS
+        t = WALL  # thick walls whose inner faces are the box, so fast falls cannot tunnel
+        for a, b in (
+            ((-t, -t), (width + t, -t)),
+            ((-t, -t), (-t, top)),
+            ((width + t, -t), (width + t, top)),
+        ):
+            wall = pymunk.Segment(space.static_body, a, b, t)
+            wall.friction = FRICTION
+            space.add(wall)
+        for i in range(n):
+            body = pymunk.Body(1.0, float("inf"))
+            body.position = (RADIUS + (i % 8) * 3 * RADIUS, -1e4 - i * 4 * RADIUS)
+            shape = pymunk.Circle(body, RADIUS)
+            shape.friction = FRICTION
+            space.add(body, shape)
+        self.space = space
+        self._read = pb.Buffer()
+        self._vel = pb.Buffer()
+        self._write = pb.Buffer()
+        # Batch records come in native order: the dynamic bodies as added, then the static body
+        # (it has shapes). One extra record keeps the static body where it is (origin, at rest).
+        self._records = np.zeros((n + 1, 4))
+        self._write.set_float_buf(self._records)
+        # Far-away, pairwise separated parking spots for the contact purge.
+        self._far = np.stack([np.arange(n) * 4 * RADIUS + RADIUS, np.full(n, -1e5)], axis=1)
+        self.steps_taken = 0  # physics steps of the last settle (benchmarks read it)
+
+    def read_positions(self) -> np.ndarray:
+        """Positions of all bodies, ``(n, 2)`` float64, a fresh array."""
+        self._read.clear()
+        pb.get_space_bodies(self.space, _F.POSITION, self._read)
+        flat = np.frombuffer(self._read.float_buf(), dtype=np.float64)
+        return flat.reshape(-1, 2)[: self.n].copy()
+
+    def _put(self, positions: np.ndarray) -> None:
+        self._records[: self.n, :2] = positions
+        self._records[:, 2:] = 0.0
+        self._records[self.n, :2] = 0.0
+        pb.set_space_bodies(self.space, _F.POSITION | _F.VELOCITY, self._write)
+
+    def set_canonical(self, positions: np.ndarray, dt: float) -> None:
+        """Empty the contact cache, then place every body at ``positions`` at rest."""
+        self._put(self._far)
+        for _ in range(PURGE_STEPS):
+            self.space.step(dt)
+        self._put(positions)
+
+    def settle(self, positions: np.ndarray, settings: SettleSettings) -> np.ndarray:
+        """Start from ``positions`` at rest and step until at rest; return the new positions."""
+        self.set_canonical(positions, settings.dt)
+        space = self.space
+        space.iterations = settings.iterations
+        limit = settings.rest_speed
+        steps = 0
+        while steps < settings.max_steps:
+            space.step(settings.dt)
+            steps += 1
+            if steps >= settings.min_steps:
+                self._vel.clear()
+                pb.get_space_bodies(space, _F.VELOCITY, self._vel)
+                v = np.frombuffer(self._vel.float_buf(), dtype=np.float64)
+                if np.abs(v).max() < limit:
+                    break
+        self.steps_taken = steps
+        pos = self.read_positions()
+        # A body squeezed out of the box by a violent blast (never seen with thick walls,
+        # kept as a guard) goes back inside; the next move's physics resolves any overlap.
+        np.clip(pos[:, 0], RADIUS, self.width - RADIUS, out=pos[:, 0])
+        np.maximum(pos[:, 1], RADIUS, out=pos[:, 1])
+        return pos
+
+    def step_only(self, steps: int, dt: float = 1 / 30) -> None:
+        """Run ``steps`` physics steps with no rest test (the benchmark's pure-physics bound)."""
+        for _ in range(steps):
+            self.space.step(dt)
