@@ -23,6 +23,7 @@ SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
         "validate",
         "Check a Runs, Human or Features table against its contract.",
     ),
+    "ladder": ("ladder", "ladder", "Generate the level ladder; render a contact sheet of levels."),
 }
 
 
