@@ -42,16 +42,18 @@ def _layer(module: nn.Module, gain: float = 2**0.5) -> nn.Module:
 class Encoder(nn.Module):
     """Image CNN and vector MLP, concatenated and projected to ``hidden`` features.
 
-    ``rgb``: the ML-Agents "simple" visual encoder (conv 16 8x8/4, conv 32 4x4/2), pixels
-    scaled to [0, 1]. ``compact``: two 3x3 convolutions that keep the grid resolution, for the
-    game's small symbolic grid (values used as given).
+    ``rgb``: ``image_shape = (84, 84, 3)`` uint8, channels last; the ML-Agents "simple" visual
+    encoder (conv 16 8x8/4, conv 32 4x4/2), pixels scaled to [0, 1]. ``compact``:
+    ``image_shape = (C, H, W)`` float, channels first (the game's occupancy grid); two 3x3
+    convolutions that keep the grid resolution, values used as given.
     """
 
     def __init__(
         self, image_shape: tuple[int, int, int], vector_dim: int, hidden: int, obs_mode: str
     ) -> None:
         super().__init__()
-        h, w, c = image_shape
+        self.channels_last = obs_mode == "rgb"
+        h, w, c = image_shape if self.channels_last else (*image_shape[1:], image_shape[0])
         self.scale = 1.0 / 255.0 if obs_mode == "rgb" else 1.0
         if obs_mode == "rgb":
             self.cnn = nn.Sequential(
@@ -74,7 +76,8 @@ class Encoder(nn.Module):
         self.project = nn.Sequential(_layer(nn.Linear(n_flat + vector_dim, hidden)), nn.ReLU())
 
     def forward(self, image: torch.Tensor, vector: torch.Tensor) -> torch.Tensor:
-        x = image.permute(0, 3, 1, 2).float() * self.scale
+        x = image.permute(0, 3, 1, 2) if self.channels_last else image
+        x = x.float() * self.scale
         return self.project(torch.cat([self.cnn(x), vector.float()], dim=1))
 
 

@@ -220,9 +220,10 @@ class ToyGame:
 
 
 def toy_observation(game: ToyGame) -> dict[str, np.ndarray]:
-    """The toy game's compact observation: one-hot colours ``(rows, cols, n_colours)`` uint8
-    (row 0 at the top, as on screen) and ``vector = [goals left, moves left]`` as fractions."""
-    onehot = np.eye(game.n_colours, dtype=np.uint8)[game.board[::-1]]
+    """The toy game's compact observation, channels first like the real game's: one-hot colours
+    ``(n_colours, rows, cols)`` float32 (row 0 at the top, as on screen) and
+    ``vector = [goals left, moves left]`` as fractions."""
+    onehot = np.eye(game.n_colours, dtype=np.float32)[game.board[::-1]].transpose(2, 0, 1)
     vector = np.array(
         [
             1.0 - game.goals_cleared / game.goals_required,

@@ -82,7 +82,7 @@ def test_icm_reward_is_positive_for_novel_transitions_and_falls_as_they_repeat()
     action = torch.full((8,), int(game.legal_actions()[0]))
     game.step(int(action[0]))
     after = _obs_batch(game, 8)
-    icm = ICM((5, 5, 3), 2, 1024, "compact", feature_dim=32, strength=0.02)
+    icm = ICM((3, 5, 5), 2, 1024, "compact", feature_dim=32, strength=0.02)
     optimizer = torch.optim.Adam(icm.parameters(), lr=1e-3)
     rewards = []
     for _ in range(100):
@@ -118,7 +118,7 @@ def test_training_writes_a_checkpoint_that_loads_with_weights_only_and_resumes(t
     spec = EnvSpec(game="toy", move_budget_multiplier=2.0)
     out = tmp_path / "ckpt"
     train_ppo(PPOConfig(**TINY), spec, [1, 2], out, progress=False)
-    meta, state = load_checkpoint(out)  # torch.load(weights_only=True) inside
+    _, state = load_checkpoint(out)  # torch.load(weights_only=True) inside
     assert state["global_step"] == 128 and state["update"] == 2
     assert json.loads((out / "config.json").read_text())["config"]["curiosity_strength"] == 0.02
     assert (out / "curve.png").is_file()

@@ -24,6 +24,8 @@ SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
         "Check a Runs, Human or Features table against its contract.",
     ),
     "ladder": ("ladder", "ladder", "Generate the level ladder; render a contact sheet of levels."),
+    "playtest": ("playtest", "playtest", "Let an AI player play levels many times; write Runs."),
+    "train-ppo": ("train", "train", "Train the PPO player (ICM curiosity); checkpoint it."),
 }
 
 

@@ -1,0 +1,186 @@
+"""The AI players of the Runs table, each playing one run of one level from a seed.
+
+Agent names (the Runs table's ``agent`` column)::
+
+    ppo               the trained PPO policy, sampling its actions (4 x the human moves)
+    mcts-vanilla      MCTS, uniform rollouts, gamma 1                (human moves)
+    mcts-drl          MCTS, rollouts sampled from the PPO policy, gamma 1
+    mcts-myopic       MCTS, uniform rollouts, gamma 0.9
+    mcts-drl-myopic   MCTS, PPO rollouts, gamma 0.9
+    random            a uniformly random valid tap                   (human moves)
+    greedy            the game's goal-greedy policy                  (human moves)
+
+:func:`play_run` plays one run and returns its Runs-table row: the keys of the contract plus
+``reward`` (sum of game rewards), ``wall_s``, ``fidelity`` (of the real game) and, for MCTS,
+``planning_fidelity`` and ``iterations``. Everything random in a run comes from its ``seed``:
+the real game's spawns, the agent's choices and the planner's own generator.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from sbi_churn.errors import SbiChurnError
+
+from .mcts import MCTS, VARIANTS
+
+__all__ = ["AGENTS", "AgentSpec", "play_run"]
+
+AGENTS = ("ppo", "mcts-vanilla", "mcts-drl", "mcts-myopic", "mcts-drl-myopic", "random", "greedy")
+
+
+class AgentError(SbiChurnError):
+    """An agent was asked for with settings it cannot play with."""
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """Which player, and how it plays. Picklable, so workers and Ray tasks receive it.
+
+    ``move_budget_multiplier`` defaults to 4 for PPO (the paper's Sec. 4.1) and 1 (the human
+    move limit) for everyone else. ``fidelity`` is the real game's; ``planning_fidelity`` the
+    MCTS simulator's. ``mcts`` overrides :class:`~sbi_churn.agents.mcts.MCTSConfig` fields
+    (e.g. ``{"iterations": 50}``). ``game`` is ``"blast"`` or ``"toy"`` (tests).
+    """
+
+    name: str
+    checkpoint: str | None = None
+    move_budget_multiplier: float | None = None
+    fidelity: str = "full"
+    planning_fidelity: str = "planning"
+    mcts: dict = field(default_factory=dict)
+    game: str = "blast"
+
+    def __post_init__(self) -> None:
+        if self.name not in AGENTS:
+            raise AgentError(f"unknown agent {self.name!r}; choose one of {', '.join(AGENTS)}")
+        if (self.name == "ppo" or "drl" in self.name) and not self.checkpoint:
+            raise AgentError(
+                f"agent {self.name!r} needs a PPO checkpoint (--checkpoint FOLDER); train one "
+                "with `sbi-churn train-ppo`"
+            )
+
+    @property
+    def multiplier(self) -> float:
+        if self.move_budget_multiplier is not None:
+            return float(self.move_budget_multiplier)
+        return 4.0 if self.name == "ppo" else 1.0
+
+    @property
+    def mcts_config(self):
+        return replace(VARIANTS[self.name], **self.mcts)
+
+    def extras(self) -> dict:
+        """Columns stating how the runs were made (fidelity, search budget)."""
+        out: dict[str, Any] = {"fidelity": self.fidelity}
+        if self.name.startswith("mcts"):
+            out["planning_fidelity"] = self.planning_fidelity
+            out["iterations"] = self.mcts_config.iterations
+        return out
+
+
+# -- games and observations -------------------------------------------------------------------
+
+
+@lru_cache(maxsize=4)
+def _ladder() -> list:
+    from sbi_churn.env import ladder
+
+    return ladder()
+
+
+def make_game(spec: AgentSpec, level: int, seed: int, fidelity: str) -> Any:
+    """The game of ``level`` with this agent's move budget."""
+    if spec.game == "toy":
+        from .toy_game import make_toy_game
+
+        return make_toy_game(level, seed, spec.multiplier)
+    from sbi_churn.env import BlastGame
+
+    lvl = _ladder()[level - 1]
+    budget = max(1, round(lvl.move_limit * spec.multiplier))
+    return BlastGame(lvl, seed=seed, move_budget=budget, fidelity=fidelity)
+
+
+def observe(spec: AgentSpec, game: Any, obs_mode: str) -> dict:
+    """The policy's observation of ``game`` (the same one the environment gives PPO)."""
+    if spec.game == "toy":
+        from .toy_game import toy_observation
+
+        return toy_observation(game)
+    from sbi_churn.env.render import compact_grid, frame, vector
+
+    image = frame(game) if obs_mode == "rgb" else compact_grid(game)
+    return {"image": image, "vector": vector(game)}
+
+
+@lru_cache(maxsize=4)
+def _policy(folder: str):
+    from .checkpoint import PPOPolicy
+
+    return PPOPolicy(folder)
+
+
+def drl_rollout_policy(spec: AgentSpec):
+    """``(game, rng) -> tap`` sampled from the PPO policy, for the DRL MCTS variants."""
+    policy = _policy(spec.checkpoint)
+
+    def rollout_policy(game: Any, rng: np.random.Generator) -> int:
+        return policy.act(observe(spec, game, policy.obs_mode), game.action_mask(), rng)
+
+    return rollout_policy
+
+
+def _baseline_policy(spec: AgentSpec):
+    from .mcts import uniform_rollout_policy
+
+    if spec.game == "toy":
+        return uniform_rollout_policy  # the toy game has no greedy policy of its own
+    from sbi_churn.env.policies import goal_greedy_policy, random_policy
+
+    return random_policy if spec.name == "random" else goal_greedy_policy
+
+
+# -- one run ----------------------------------------------------------------------------------
+
+
+def play_run(spec: AgentSpec, level: int, seed: int) -> dict:
+    """Play one run of ``level`` with ``seed``; return its Runs-table row (without run/agent)."""
+    start = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    game_seed, agent_seed = (int(s) for s in rng.integers(2**31, size=2))
+    game = make_game(spec, level, game_seed, spec.fidelity)
+    total = 0.0
+    if spec.name.startswith("mcts"):
+        config = spec.mcts_config
+        sim = make_game(spec, level, game_seed, spec.planning_fidelity)
+        rollout = drl_rollout_policy(spec) if config.rollout_policy == "drl" else None
+        planner = MCTS(sim, config, rollout, seed=agent_seed)
+        while not game.done:
+            action = planner.plan(game)
+            total += game.step(action)[0]
+            planner.advance(action, game)
+    else:
+        agent_rng = np.random.default_rng(agent_seed)
+        if spec.name == "ppo":
+            policy = _policy(spec.checkpoint)
+            choose = lambda g, r: policy.act(  # noqa: E731
+                observe(spec, g, policy.obs_mode), g.action_mask(), r
+            )
+        else:
+            choose = _baseline_policy(spec)
+        while not game.done:
+            total += game.step(choose(game, agent_rng))[0]
+    return {
+        "level": int(level),
+        "seed": int(seed),
+        **game.run_record(),
+        "reward": float(total),
+        "wall_s": time.perf_counter() - start,
+        **spec.extras(),
+    }

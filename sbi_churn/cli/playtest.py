@@ -1,0 +1,127 @@
+"""``sbi-churn playtest``: let an AI player play levels many times and write a Runs table."""
+
+from __future__ import annotations
+
+import click
+
+AGENT_NAMES = [
+    "ppo",
+    "mcts-vanilla",
+    "mcts-drl",
+    "mcts-myopic",
+    "mcts-drl-myopic",
+    "random",
+    "greedy",
+]
+
+
+@click.command()
+@click.option("--agent", type=click.Choice(AGENT_NAMES), required=True, help="Which AI player.")
+@click.option("--levels", default="1-168", show_default=True, help="Levels, e.g. 1-168 or 3,7-9.")
+@click.option(
+    "--runs",
+    type=click.IntRange(min=1),
+    default=20,
+    show_default=True,
+    help="Runs per level (the paper: 1000 PPO, 20 MCTS).",
+)
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False),
+    required=True,
+    help="Runs table to write (.csv or .parquet); finished chunks go to OUT.parts/.",
+)
+@click.option(
+    "--checkpoint",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="PPO checkpoint folder (for ppo and the DRL MCTS variants).",
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Local worker processes.",
+)
+@click.option("--backend", type=click.Choice(["local", "ray"]), default="local", show_default=True)
+@click.option("--address", default=None, help="Ray cluster address (with --backend ray).")
+@click.option(
+    "--chunk-size",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Runs per task and per saved part (default 5 for MCTS, 50 otherwise).",
+)
+@click.option(
+    "--move-multiplier",
+    type=float,
+    default=None,
+    help="Move budget as a multiple of the human limit (default 4 for ppo, else 1).",
+)
+@click.option(
+    "--fidelity",
+    type=click.Choice(["full", "planning"]),
+    default="full",
+    show_default=True,
+    help="Physics fidelity of the played game.",
+)
+@click.option(
+    "--planning-fidelity",
+    type=click.Choice(["full", "planning"]),
+    default="planning",
+    show_default=True,
+    help="Physics fidelity of the MCTS simulator.",
+)
+@click.option(
+    "--iterations",
+    type=click.IntRange(min=1),
+    default=None,
+    help="MCTS iterations per move (default: the paper's 200).",
+)
+def playtest(
+    agent,
+    levels,
+    runs,
+    out,
+    checkpoint,
+    workers,
+    backend,
+    address,
+    chunk_size,
+    move_multiplier,
+    fidelity,
+    planning_fidelity,
+    iterations,
+) -> None:
+    """Play LEVELS RUNS times each with AGENT and write the Runs table to OUT.
+
+    Resumable: rerun the same command after a crash or Ctrl-C and only missing runs are
+    played. Seeds depend only on (level, agent, run), so the table does not depend on the
+    number of workers or the backend.
+    """
+    from sbi_churn.agents.players import AgentSpec
+    from sbi_churn.agents.runner import parse_levels
+    from sbi_churn.agents.runner import playtest as run_playtest
+
+    spec = AgentSpec(
+        name=agent,
+        checkpoint=checkpoint,
+        move_budget_multiplier=move_multiplier,
+        fidelity=fidelity,
+        planning_fidelity=planning_fidelity,
+        mcts={"iterations": iterations} if iterations else {},
+    )
+    table = run_playtest(
+        spec,
+        parse_levels(levels),
+        runs,
+        out,
+        workers=workers,
+        backend=backend,
+        address=address,
+        chunk_size=chunk_size,
+    )
+    click.echo(
+        f"{out}: {len(table)} runs of {agent} on {table['level'].nunique()} levels, "
+        f"pass rate {table['passed'].mean():.3f}."
+    )

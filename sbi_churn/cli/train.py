@@ -1,0 +1,85 @@
+"""``sbi-churn train-ppo``: train the PPO player (with ICM curiosity) and checkpoint it."""
+
+from __future__ import annotations
+
+import click
+
+
+@click.command("train-ppo")
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False),
+    required=True,
+    help="Checkpoint folder (model.pt, config.json, curve.csv, curve.png).",
+)
+@click.option(
+    "--levels",
+    default="1-168",
+    show_default=True,
+    help="Levels sampled per episode; one level trains the paper's per-level policy.",
+)
+@click.option(
+    "--steps",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Total env steps (default: PPOConfig.total_steps).",
+)
+@click.option(
+    "--obs-mode",
+    type=click.Choice(["compact", "rgb"]),
+    default="compact",
+    show_default=True,
+    help="Observation: the compact grid or the paper's 84x84 RGB.",
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Env subprocesses (0: in this process).",
+)
+@click.option("--buffer-size", type=click.IntRange(min=1), default=None)
+@click.option("--horizon", type=click.IntRange(min=1), default=None)
+@click.option("--minibatch-size", type=click.IntRange(min=1), default=None)
+@click.option(
+    "--fidelity", type=click.Choice(["full", "planning"]), default="full", show_default=True
+)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option(
+    "--threads", type=click.IntRange(min=1), default=1, show_default=True, help="Torch threads."
+)
+@click.option("--fresh", is_flag=True, help="Start over instead of resuming from --out.")
+def train(
+    out,
+    levels,
+    steps,
+    obs_mode,
+    workers,
+    buffer_size,
+    horizon,
+    minibatch_size,
+    fidelity,
+    seed,
+    threads,
+    fresh,
+) -> None:
+    """Train one PPO policy across LEVELS (paper hyperparameters), resuming from OUT."""
+    from sbi_churn.agents.ppo import PPOConfig, train_ppo
+    from sbi_churn.agents.runner import parse_levels
+    from sbi_churn.agents.vec_env import EnvSpec
+
+    overrides = {
+        "total_steps": steps,
+        "buffer_size": buffer_size,
+        "horizon": horizon,
+        "minibatch_size": minibatch_size,
+    }
+    config = PPOConfig(
+        n_workers=workers,
+        seed=seed,
+        torch_threads=threads,
+        **{k: v for k, v in overrides.items() if v is not None},
+    )
+    env = EnvSpec(obs_mode=obs_mode, fidelity=fidelity)
+    path = train_ppo(config, env, parse_levels(levels), out, resume=not fresh)
+    click.echo(f"{path}: checkpoint written (curve in {path / 'curve.png'}).")
