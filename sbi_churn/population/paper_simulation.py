@@ -31,7 +31,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
-from scipy import special, stats
+from scipy import special
 
 __all__ = ["PopulationParams", "PopulationSimulator", "SimulationResult", "simulate_population"]
 
@@ -170,6 +170,7 @@ class PopulationSimulator:
         # Lazily filled (level, block) -> noise; blocks are generated once and reused.
         self._cache: dict[tuple[int, int], np.ndarray] | None = {} if cache else None
         self._boredom_cache: dict[int, np.ndarray] | None = {} if cache else None
+        self._gamma_cache: tuple[float, np.ndarray] = (np.nan, np.empty(0))
 
     def block_size(self, block: int) -> int:
         """Attempts in block ``block``: ``first_block`` twice, then doubling (4, 4, 8, 16, ...)."""
@@ -179,6 +180,12 @@ class PopulationSimulator:
         """Attempt noise of all players for one block of attempts, ``(n_players, size)``."""
         rng = np.random.default_rng([self.seed, level + 1, block + 1])
         return rng.standard_normal((self.n_players, self.block_size(block)), np.float32)
+
+    def _standard_persistence(self, shape: float) -> np.ndarray:
+        """Gamma(shape) / shape quantiles of the players' persistence uniforms (mean 1)."""
+        if self._gamma_cache[0] != shape:
+            self._gamma_cache = (shape, special.gammaincinv(shape, self._persistence_u) / shape)
+        return self._gamma_cache[1]
 
     def _boredom_draw(self, level: int) -> np.ndarray:
         """Uniform draws ``(n_players,)`` deciding boredom churn after a pass at ``level``."""
@@ -206,12 +213,11 @@ class PopulationSimulator:
         g = np.float32(p.learning_rate)
         skill = (p.skill_mean + p.skill_sd * self._skill_z).astype(np.float32)  # fixed traits
         # Attempts a player may make at one level before failing out: persistence + 1.
-        shape = p.persistence_shape
-        persistence = stats.gamma.ppf(self._persistence_u, shape, scale=p.persistence_mean / shape)
+        persistence = p.persistence_mean * self._standard_persistence(p.persistence_shape)
         allowed = 1 + np.minimum(np.floor(persistence), self.max_attempts - 1).astype(np.int64)
         a = p.boredom_mean * p.boredom_concentration
         b = (1 - p.boredom_mean) * p.boredom_concentration
-        boredom = stats.beta.ppf(self._boredom_u, a, b).astype(np.float32)
+        boredom = special.betaincinv(a, b, self._boredom_u).astype(np.float32)
         # Skill gained by the j-th attempt of a block, per block size.
         steps = {}
         active = np.arange(self.n_players)

@@ -1,0 +1,223 @@
+"""The paper's extended predictor: baseline difficulty driving a simulated player population.
+
+Roohi et al. (2020), as summarised in Section 3.3 of the 2021 paper:
+
+1. the baseline linear regression predicts each level's pass rate ``p_hat_l`` from features;
+2. normalised over the levels of the fit sequence, it becomes a difficulty
+   ``d_l = -(p_hat_l - mean(p_hat)) / sd(p_hat)`` (high where the predicted pass rate is low);
+   the mean and sd are kept, so a level's difficulty does not depend on which other levels
+   are predicted with it;
+3. the player-population simulation of :mod:`sbi_churn.population.paper_simulation` turns the
+   difficulties into pass and churn rates for every level;
+4. its population parameters are fitted by CMA-ES (the ``cma`` package), minimising
+
+       L(theta) = mean_l (pass_l - pass_hat_l)^2 / var(pass) + w * mean_l (churn_l - churn_hat_l)^2
+                  / var(churn)
+
+   over the levels with telemetry (each term scaled by the variance of the human rates so
+   that churn, a hundred times smaller, counts), while the simulation runs the whole sequence
+   (who reaches a level depends on every level before it);
+5. the fit is repeated for ``n_seeds`` optimiser seeds (each with its own simulated cohort,
+   whose dice are common to all candidates of that run), and predictions average the
+   simulations of the ``n_seeds`` fitted parameter vectors (each with a fresh cohort of
+   ``n_players_predict``). Besides ``pass_rate`` and ``churn_rate``, :meth:`predict` returns
+   ``reached_share`` (the share of the cohort that tried the level, the retention curve) and
+   the Monte-Carlo standard errors ``pass_rate_mc_se`` and ``churn_rate_mc_se`` of the
+   averages.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pandas as pd
+
+from ..population.paper_simulation import PopulationParams, PopulationSimulator
+from .base import RatePredictor
+from .baseline import BaselinePredictor
+
+__all__ = ["SEARCH_BOUNDS", "ExtendedPredictor"]
+
+#: Box in CMA-ES coordinates (:meth:`PopulationParams.to_vector`), keeping the search in
+#: behaviourally sensible ranges: skill mean in [-3, 3] noise sds, skill sd and difficulty scale
+#: in [0.05, 5], learning in [0.001, 1] per failure, persistence in [0.5, 100] failures,
+#: boredom in [1e-4, 0.5].
+SEARCH_BOUNDS = (
+    np.array(
+        [-3, np.log(0.05), np.log(0.05), np.log(1e-3), np.log(0.5), np.log(1e-4 / (1 - 1e-4))]
+    ),
+    np.array([3, np.log(5.0), np.log(5.0), np.log(1.0), np.log(100.0), 0.0]),
+)
+
+
+class ExtendedPredictor(RatePredictor):
+    """Player-population simulation on baseline difficulty, parameters fitted by CMA-ES.
+
+    Parameters
+    ----------
+    n_seeds:
+        Optimiser seeds; predictions average over them (the paper: 5).
+    random_state:
+        Base seed of the optimisers and of the simulated cohorts.
+    n_players_fit, n_players_predict:
+        Cohort sizes while fitting (small: every candidate costs one simulation) and when
+        predicting.
+    max_evaluations:
+        CMA-ES budget of simulations per seed.
+    sigma0:
+        Initial CMA-ES step size in the coordinates of :meth:`PopulationParams.to_vector`.
+    initial:
+        Start of the search (default :class:`PopulationParams`'s defaults); its fixed fields
+        (boredom concentration, persistence shape) are kept.
+    population:
+        Fixed population parameters: skip CMA-ES and simulate with these (e.g. the truth).
+    churn_weight:
+        Weight ``w`` of the churn term of the loss.
+    baseline_alpha:
+        Ridge penalty of the baseline regression (0: the paper's least squares).
+
+    Attributes
+    ----------
+    baseline_:
+        The fitted :class:`BaselinePredictor` giving the difficulty.
+    difficulty_center_, difficulty_spread_:
+        Mean and sd of the baseline pass-rate predictions over the fit sequence.
+    population_params_:
+        One fitted :class:`PopulationParams` per seed.
+    fit_history_:
+        Per seed: ``seed``, ``loss``, ``evaluations``.
+    """
+
+    def __init__(
+        self,
+        n_seeds: int = 5,
+        random_state: int = 0,
+        n_players_fit: int = 3000,
+        n_players_predict: int = 20_000,
+        max_evaluations: int = 300,
+        sigma0: float = 0.5,
+        initial: PopulationParams | None = None,
+        population: PopulationParams | None = None,
+        churn_weight: float = 1.0,
+        baseline_alpha: float = 0.0,
+    ) -> None:
+        self.n_seeds = n_seeds
+        self.random_state = random_state
+        self.n_players_fit = n_players_fit
+        self.n_players_predict = n_players_predict
+        self.max_evaluations = max_evaluations
+        self.sigma0 = sigma0
+        self.initial = initial
+        self.population = population
+        self.churn_weight = churn_weight
+        self.baseline_alpha = baseline_alpha
+
+    # ----------------------------------------------------------------------------------------
+    def difficulty(self, features: pd.DataFrame) -> np.ndarray:
+        """Normalised difficulty ``(n_levels,)`` of validated features indexed by level."""
+        p_hat = self.baseline_.predict_pass_rate(features, clip=False)
+        return -(p_hat - self.difficulty_center_) / self.difficulty_spread_
+
+    def _fit(self, features: pd.DataFrame, human: pd.DataFrame) -> None:
+        self.baseline_ = BaselinePredictor(alpha=self.baseline_alpha, clip=False).fit(
+            features.reset_index(), human.reset_index()
+        )
+        p_hat = self.baseline_.predict_pass_rate(features, clip=False)
+        self.difficulty_center_ = float(p_hat.mean())
+        spread = float(p_hat.std())
+        self.difficulty_spread_ = spread if spread > 0 else 1.0
+        difficulty = self.difficulty(features)
+        if self.population is not None:
+            self.population_params_ = [self.population] * self.n_seeds
+            self.fit_history_ = []
+            return
+        observed = features.index.get_indexer(human.index)
+        target_pass = human["pass_rate"].to_numpy()
+        target_churn = human["churn_rate"].to_numpy()
+        # Variance scaling; the floor keeps a constant target (e.g. one level) from dividing by 0.
+        var_pass = max(float(np.var(target_pass)), 1e-6)
+        var_churn = max(float(np.var(target_churn)), 1e-8)
+        initial = self.initial or PopulationParams()
+        import cma  # a core dependency, imported here to keep `import sbi_churn` light
+
+        def loss(simulator: PopulationSimulator, x: np.ndarray) -> float:
+            params = PopulationParams.from_vector(
+                x, initial.boredom_concentration, initial.persistence_shape
+            )
+            result = simulator.run(difficulty, params)
+            # A level nobody reaches has no rates: count it as the worst case (pass 0, churn 1).
+            pass_hat = np.nan_to_num(result.pass_rate[observed], nan=0.0)
+            churn_hat = np.nan_to_num(result.churn_rate[observed], nan=1.0)
+            return float(
+                np.mean((pass_hat - target_pass) ** 2) / var_pass
+                + self.churn_weight * np.mean((churn_hat - target_churn) ** 2) / var_churn
+            )
+
+        lower, upper = SEARCH_BOUNDS
+        x0 = np.clip(initial.to_vector(), lower + 1e-9, upper - 1e-9)
+        self.population_params_, self.fit_history_ = [], []
+        for k in range(self.n_seeds):
+            seed = self.random_state + k
+            simulator = PopulationSimulator(len(features), self.n_players_fit, seed=seed)
+            options = {
+                "seed": seed + 1,  # cma treats seed 0 as "from the clock"
+                "maxfevals": self.max_evaluations,
+                "bounds": [list(lower), list(upper)],
+                "verbose": -9,
+            }
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # cma's notes on bounds and numpy seeding
+                es = cma.CMAEvolutionStrategy(x0, self.sigma0, options)
+                while not es.stop():
+                    candidates = es.ask()
+                    es.tell(candidates, [loss(simulator, np.asarray(x)) for x in candidates])
+            best = PopulationParams.from_vector(
+                es.result.xbest, initial.boredom_concentration, initial.persistence_shape
+            )
+            self.population_params_.append(best)
+            self.fit_history_.append(
+                {"seed": seed, "loss": float(es.result.fbest), "evaluations": es.result.evaluations}
+            )
+
+    def _predict(self, features: pd.DataFrame) -> pd.DataFrame:
+        difficulty = self.difficulty(features)
+        n = len(features)
+        pass_rate, churn_rate, reached, pass_se, churn_se = np.zeros(
+            (5, len(self.population_params_), n)
+        )
+        for k, params in enumerate(self.population_params_):
+            simulator = PopulationSimulator(
+                n, self.n_players_predict, seed=self.random_state + 1000 + k, cache=False
+            )
+            result = simulator.run(difficulty, params)
+            pass_rate[k], churn_rate[k] = result.pass_rate, result.churn_rate
+            pass_se[k], churn_se[k] = result.pass_rate_se, result.churn_rate_se
+            reached[k] = result.players / self.n_players_predict
+        if np.isnan(pass_rate).any():
+            warnings.warn(
+                "no simulated player reached some levels; their predictions use pass rate 0 and "
+                "churn rate 1 (raise n_players_predict)",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+        return pd.DataFrame(
+            {
+                "pass_rate": np.nan_to_num(pass_rate, nan=0.0).mean(axis=0),
+                "churn_rate": np.nan_to_num(churn_rate, nan=1.0).mean(axis=0),
+                "reached_share": reached.mean(axis=0),
+                # Monte-Carlo error of the seed average: sqrt(sum_k se_k^2) / n_seeds.
+                "pass_rate_mc_se": np.sqrt(np.nansum(pass_se**2, axis=0)) / len(pass_se),
+                "churn_rate_mc_se": np.sqrt(np.nansum(churn_se**2, axis=0)) / len(churn_se),
+            },
+            index=pd.Index(features.index, name="level"),
+        )
+
+    def population_table(self) -> pd.DataFrame:
+        """The fitted population parameters, one row per seed (with loss and evaluations)."""
+        self._check_fitted()
+        rows = [p.as_dict() for p in self.population_params_]
+        table = pd.DataFrame(rows)
+        if self.fit_history_:
+            table = pd.concat([pd.DataFrame(self.fit_history_), table], axis=1)
+        return table

@@ -1,0 +1,116 @@
+"""The paper's extended predictor: the population simulation and its CMA-ES fit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from sbi_churn.population.paper_simulation import (
+    PopulationParams,
+    PopulationSimulator,
+    simulate_population,
+)
+from sbi_churn.predictors.extended import ExtendedPredictor
+from sbi_churn.synthetic import simulate_difficulty
+
+TRUTH = PopulationParams()
+
+
+def simulated_sequence(n_levels: int, n_players: int, seed: int = 7):
+    """Features whose baseline prediction is affine in the true difficulty, and human rates.
+
+    With one feature ``pass_mean = 0.5 - 0.15 d`` and ``d`` standardised over the sequence, the
+    normalised baseline prediction is ``d`` itself whatever the regression's fit, so the
+    predictor sees the true difficulty.
+    """
+    d = simulate_difficulty(n_levels, seed=3)
+    result = simulate_population(d, TRUTH, n_players, seed=seed)
+    levels = np.arange(1, n_levels + 1)
+    human = pd.DataFrame(
+        {"level": levels, "pass_rate": result.pass_rate, "churn_rate": result.churn_rate}
+    )
+    features = pd.DataFrame({"level": levels, "pass_mean": 0.5 - 0.15 * d})
+    return d, result, features, human
+
+
+def test_difficulty_is_the_normalised_baseline_pass_rate_prediction():
+    d, _, features, human = simulated_sequence(25, 3000)
+    model = ExtendedPredictor(population=TRUTH, n_seeds=1).fit(features, human.iloc[::2])
+    np.testing.assert_allclose(model.difficulty(features.set_index("level")), d, atol=1e-9)
+
+
+def test_true_parameters_reproduce_the_simulated_rates_within_monte_carlo_error():
+    _, result, features, human = simulated_sequence(30, 20_000)
+    model = ExtendedPredictor(population=TRUTH, n_seeds=5, n_players_predict=8000)
+    predicted = model.fit(features, human).predict(features)
+    for rate in ("pass_rate", "churn_rate"):
+        se = np.sqrt(predicted[f"{rate}_mc_se"] ** 2 + getattr(result, f"{rate}_se") ** 2)
+        z = (predicted[rate].to_numpy() - human[rate].to_numpy()) / se.to_numpy()
+        # 60 comparisons: |z| < 4 fails by chance with probability about 60 * 6e-5.
+        assert np.abs(z).max() < 4, (rate, np.abs(z).max())
+
+
+def test_cma_es_recovers_the_population_parameters_approximately():
+    _, _, features, human = simulated_sequence(15, 30_000)
+    start = PopulationParams(
+        skill_mean=0.0,
+        skill_sd=1.2,
+        difficulty_scale=1.3,
+        learning_rate=0.05,
+        persistence_mean=6.0,
+        boredom_mean=0.03,
+    )
+    model = ExtendedPredictor(
+        n_seeds=1, n_players_fit=2000, max_evaluations=150, initial=start, n_players_predict=10_000
+    ).fit(features, human)
+    fitted = model.population_params_[0]
+    # Skill and difficulty scale are pinned by the pass rates. Boredom shares the churn with
+    # failing out, so it trades off against persistence and learning (which trade off against
+    # each other and are not checked): within a factor of 2.
+    assert fitted.skill_mean == pytest.approx(TRUTH.skill_mean, abs=0.25)
+    assert fitted.difficulty_scale == pytest.approx(TRUTH.difficulty_scale, rel=0.3)
+    assert TRUTH.boredom_mean / 2 < fitted.boredom_mean < 2 * TRUTH.boredom_mean
+    predicted = model.predict(features)
+    truth_model = ExtendedPredictor(population=TRUTH, n_seeds=1, n_players_predict=10_000)
+    at_truth = truth_model.fit(features, human).predict(features)
+    for rate in ("pass_rate", "churn_rate"):
+        fit_mse = np.mean((predicted[rate].to_numpy() - human[rate].to_numpy()) ** 2)
+        truth_mse = np.mean((at_truth[rate].to_numpy() - human[rate].to_numpy()) ** 2)
+        assert fit_mse < 3 * truth_mse + 0.02 * human[rate].var(), rate
+
+
+def test_predictions_average_one_fit_per_seed_and_are_reproducible():
+    _, _, features, human = simulated_sequence(8, 2000)
+    kwargs = dict(n_seeds=2, n_players_fit=300, max_evaluations=20, n_players_predict=2000)
+    first = ExtendedPredictor(**kwargs).fit(features, human)
+    assert len(first.population_params_) == 2
+    assert len(first.population_table()) == 2
+    second = ExtendedPredictor(**kwargs).fit(features, human)
+    pd.testing.assert_frame_equal(first.predict(features), second.predict(features))
+
+
+def test_simulation_uses_common_random_numbers_with_or_without_cache():
+    d = simulate_difficulty(20, seed=1)
+    cached = PopulationSimulator(20, 2000, seed=5, cache=True)
+    a = cached.run(d, TRUTH)
+    b = cached.run(d, TRUTH)
+    c = simulate_population(d, TRUTH, 2000, seed=5)
+    np.testing.assert_array_equal(a.pass_rate, b.pass_rate)
+    np.testing.assert_array_equal(a.churn_rate, c.churn_rate)
+
+
+def test_survivors_of_one_level_are_the_players_of_the_next():
+    d = simulate_difficulty(20, seed=2)
+    result = simulate_population(d, TRUTH, 5000, seed=0)
+    stayed = np.round(result.players[:-1] * (1 - result.churn_rate[:-1]))
+    np.testing.assert_array_equal(stayed, result.players[1:])
+
+
+def test_without_boredom_and_with_endless_persistence_nobody_churns_on_easy_levels():
+    params = PopulationParams(
+        skill_mean=3.0, boredom_mean=1e-6, persistence_mean=100.0, learning_rate=0.5
+    )
+    result = simulate_population(np.full(10, -1.0), params, 3000, seed=0)
+    assert result.churn_rate.max() < 1e-3
+    assert result.pass_rate.min() > 0.99
