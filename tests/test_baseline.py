@@ -61,7 +61,7 @@ def test_baseline_mse_with_noise_is_near_the_noise_variance():
 
 def test_predict_before_fit_and_missing_columns_are_clear_errors():
     features, human = linear_truth()
-    with pytest.raises(NotFittedError, match="call BaselinePredictor.fit"):
+    with pytest.raises(NotFittedError, match=r"call BaselinePredictor\.fit"):
         BaselinePredictor().predict(features)
     model = BaselinePredictor().fit(features, human)
     with pytest.raises(TableError, match="missing feature column 'goals'"):
