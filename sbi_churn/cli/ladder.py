@@ -43,7 +43,9 @@ def ladder() -> None:
 @click.option("--seed", type=int, default=None, help="Generator seed (default: the committed one).")
 @click.option("-n", "n_levels", type=click.IntRange(1, 168), default=168, show_default=True)
 @click.option(
-    "--out", type=click.Path(file_okay=False), default=None,
+    "--out",
+    type=click.Path(file_okay=False),
+    default=None,
     help="Folder for level_NNN.json (default: the package's env/levels).",
 )
 def generate(seed: int | None, n_levels: int, out: str | None) -> None:
@@ -62,11 +64,20 @@ def generate(seed: int | None, n_levels: int, out: str | None) -> None:
 @ladder.command()
 @click.argument("png", type=click.Path(dir_okay=False))
 @click.option("--levels", "levels_text", default=None, help="Levels, e.g. '1-24,48'; default all.")
-@click.option("--folder", type=click.Path(file_okay=False, exists=True), default=None,
-              help="Read level_NNN.json from here instead of the committed ladder.")
+@click.option(
+    "--folder",
+    type=click.Path(file_okay=False, exists=True),
+    default=None,
+    help="Read level_NNN.json from here instead of the committed ladder.",
+)
 @click.option("--columns", type=click.IntRange(1, 40), default=12, show_default=True)
-@click.option("--tile", type=click.IntRange(48, 512), default=160, show_default=True,
-              help="Tile size in pixels.")
+@click.option(
+    "--tile",
+    type=click.IntRange(48, 512),
+    default=160,
+    show_default=True,
+    help="Tile size in pixels.",
+)
 def sheet(png: str, levels_text: str | None, folder: str | None, columns: int, tile: int) -> None:
     """Render the levels' starting boards as one contact-sheet PNG."""
     env = _env()

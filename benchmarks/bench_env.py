@@ -1,0 +1,188 @@
+"""Speed of the blast puzzle on one core, against pure pymunk stepping in the same run.
+
+Run: ``python benchmarks/bench_env.py [--moves 600] [--levels 1,24,48,...]``
+
+Prints, for a random policy over ladder levels:
+
+- full-fidelity moves/s through ``BlastPuzzleEnv.step`` with RGB observations and the action
+  mask (and with compact observations);
+- planning-fidelity moves/s through ``BlastGame.step`` + ``legal_actions`` (what a planner
+  does: no observations);
+- for each, the *physics bound*: the same number of pymunk steps per move, timed with nothing
+  else (``Space.step`` on the level's pile), so the figure reads as a fraction of it;
+- ``snapshot()`` and ``restore()`` microseconds;
+- how often a planning-fidelity simulation predicts the outcome of the next move that full
+  fidelity gives: from a full-fidelity state, both fidelities play the same tap ``a``, then
+  the same tap ``b``; the outcome of ``b`` (bubbles popped, goal units cleared) is compared.
+
+Targets on an idle core: >= 300 full moves/s with observations, >= 1 500 planning moves/s,
+snapshot <= 50 us, restore <= 1.5 ms. The machine is shared, so read the ratios to the
+physics bound, which the load slows alike.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+from sbi_churn.env import BlastGame, BlastPuzzleEnv, ladder
+from sbi_churn.env.physics import FIDELITIES, Pile
+from sbi_churn.env.policies import random_policy
+
+
+def _pin_one_core() -> None:
+    if hasattr(os, "sched_setaffinity"):
+        try:
+            os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+        except OSError:
+            pass
+
+
+def physics_bound(levels, steps_per_level, fidelity: str) -> float:
+    """Seconds for pure pymunk stepping: the recorded steps on each level's starting pile."""
+    settings = FIDELITIES[fidelity]
+    total = 0.0
+    for level, steps in zip(levels, steps_per_level, strict=True):
+        game = BlastGame(level, seed=0)
+        pile = Pile(game.n_items, game.width, game.height)
+        pile.set_canonical(game.pos, settings.dt)
+        pile.space.iterations = settings.iterations
+        t0 = time.perf_counter()
+        pile.step_only(steps, settings.dt)
+        total += time.perf_counter() - t0
+    return total
+
+
+def env_moves(levels, moves_per_level: int, obs_mode: str):
+    """(moves, seconds, settle steps per level) through BlastPuzzleEnv at full fidelity."""
+    rng = np.random.default_rng(0)
+    seconds, steps, moves = 0.0, [], 0
+    for level in levels:
+        env = BlastPuzzleEnv(level=level, obs_mode=obs_mode, move_budget_multiplier=4.0)
+        obs, info = env.reset(seed=1)
+        n_steps = 0
+        t0 = time.perf_counter()
+        for _ in range(moves_per_level):
+            action = rng.choice(np.flatnonzero(info["action_mask"]))
+            _obs, _reward, terminated, _truncated, info = env.step(action)
+            n_steps += info["settle_steps"]
+            if terminated:
+                _obs, info = env.reset()
+        seconds += time.perf_counter() - t0
+        steps.append(n_steps)
+        moves += moves_per_level
+    return moves, seconds, steps
+
+
+def planning_moves(levels, moves_per_level: int):
+    """(moves, seconds, settle steps per level) through BlastGame at planning fidelity."""
+    rng = np.random.default_rng(0)
+    seconds, steps, moves = 0.0, [], 0
+    for level in levels:
+        game = BlastGame(level, seed=1, move_budget=4 * level.move_limit, fidelity="planning")
+        n_steps = 0
+        t0 = time.perf_counter()
+        for k in range(moves_per_level):
+            _, done, info = game.step(random_policy(game, rng))
+            n_steps += info["settle_steps"]
+            if done:
+                game.reset(k)
+        seconds += time.perf_counter() - t0
+        steps.append(n_steps)
+        moves += moves_per_level
+    return moves, seconds, steps
+
+
+def snapshot_restore_us(level, reps: int = 2000) -> tuple[float, float, float]:
+    game = BlastGame(level, seed=0, move_budget=100)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        game.step(random_policy(game, rng))
+    snap = game.snapshot()
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        game.snapshot()
+    t1 = time.perf_counter()
+    for _ in range(reps):
+        game.restore(snap)
+    t2 = time.perf_counter()
+    for k in range(reps):
+        game.restore(snap, seed=k)
+    t3 = time.perf_counter()
+    return (t1 - t0) / reps * 1e6, (t2 - t1) / reps * 1e6, (t3 - t2) / reps * 1e6
+
+
+def planning_agreement(levels, trials_per_level: int) -> tuple[float, float, int]:
+    """Share of trials where planning fidelity predicts move b's (popped, goal units) and its
+    goal units alone, as full fidelity plays them (see the module docstring)."""
+    rng = np.random.default_rng(7)
+    both = goal = total = 0
+    for level in levels:
+        game = BlastGame(level, seed=3, move_budget=10_000)
+        for _ in range(trials_per_level):
+            game.fidelity = "full"
+            game.step(random_policy(game, rng))  # move on to a fresh state
+            snap = game.snapshot()
+            a = random_policy(game, rng)
+            outcomes = []
+            b = None
+            for fidelity in ("full", "planning"):
+                game.restore(snap)
+                game.fidelity = fidelity
+                game.step(a)
+                if b is None:
+                    b = random_policy(game, rng)
+                _, _, info = game.step(b)
+                outcomes.append((info["popped"], info["goal_progress"]))
+            both += outcomes[0] == outcomes[1]
+            goal += outcomes[0][1] == outcomes[1][1]
+            total += 1
+            game.restore(snap)
+    return both / total, goal / total, total
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--moves", type=int, default=600, help="moves per fidelity, in all")
+    parser.add_argument("--levels", default="1,24,48,72,96,120,144,168")
+    parser.add_argument("--agreement-trials", type=int, default=120)
+    args = parser.parse_args()
+    _pin_one_core()
+    numbers = [int(x) for x in args.levels.split(",")]
+    all_levels = ladder()
+    levels = [all_levels[i - 1] for i in numbers]
+    per_level = max(1, args.moves // len(levels))
+    for level in levels:  # warm the starting-board cache and imports
+        BlastGame(level, seed=0)
+    print(f"levels {numbers}, {per_level} random-policy moves per level, one core")
+    print(f"{'':38s}{'moves/s':>10s}{'steps/move':>12s}{'physics-bound/s':>17s}{'fraction':>10s}")
+    rows = [
+        ("full fidelity, env.step + rgb obs + mask", *env_moves(levels, per_level, "rgb"), "full"),
+        ("full fidelity, env.step + compact obs", *env_moves(levels, per_level, "compact"), "full"),
+        ("planning fidelity, game.step + legal", *planning_moves(levels, per_level), "planning"),
+    ]
+    for name, moves, seconds, steps, fidelity in rows:
+        bound = physics_bound(levels, steps, fidelity)
+        rate, bound_rate = moves / seconds, moves / bound
+        print(
+            f"{name:38s}{rate:10.0f}{sum(steps) / moves:12.1f}{bound_rate:17.0f}"
+            f"{rate / bound_rate:10.2f}"
+        )
+    snap, restore, reseed = snapshot_restore_us(levels[len(levels) // 2])
+    print(f"snapshot {snap:.1f} us, restore {restore:.1f} us, restore with reseed {reseed:.1f} us")
+    trials = max(1, args.agreement_trials // len(levels))
+    both, goal, total = planning_agreement(levels, trials)
+    print(
+        f"planning predicts full fidelity's next-move outcome: popped and goal units "
+        f"{both:.0%}, goal units {goal:.0%} ({total} trials)"
+    )
+    print(
+        "targets (idle core): full >= 300/s, planning >= 1500/s, snapshot <= 50 us, "
+        "restore <= 1500 us"
+    )
+
+
+if __name__ == "__main__":
+    main()
