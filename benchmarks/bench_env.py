@@ -61,7 +61,7 @@ def env_moves(levels, moves_per_level: int, obs_mode: str):
     seconds, steps, moves = 0.0, [], 0
     for level in levels:
         env = BlastPuzzleEnv(level=level, obs_mode=obs_mode, move_budget_multiplier=4.0)
-        obs, info = env.reset(seed=1)
+        _obs, info = env.reset(seed=1)
         n_steps = 0
         t0 = time.perf_counter()
         for _ in range(moves_per_level):
