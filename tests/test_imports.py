@@ -10,7 +10,13 @@ import sbi_churn
 
 HEAVY = ("torch", "pymunk", "gymnasium", "ray", "pygame")
 # Subpackages that are allowed to need the optional extras.
-OPTIONAL = ("sbi_churn.env", "sbi_churn.agents", "sbi_churn.cli")
+OPTIONAL = (
+    "sbi_churn.env",
+    "sbi_churn.agents",
+    "sbi_churn.cli",
+    "sbi_churn.benchmark.human_like",
+    "sbi_churn.benchmark.skill_curves",
+)
 
 
 def _core_modules() -> list[str]:
