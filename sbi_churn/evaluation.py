@@ -249,7 +249,7 @@ def evaluate(
     """
     human = validate_human(human, source="human").set_index("level").sort_index()
     if configs is None:
-        configs = [(a, fs, name) for (a, fs) in features for name in predictors]
+        configs = [(a, fs, name) for name in predictors for (a, fs) in features]
     configs = [Config(*c) for c in configs]
     for c in configs:
         if (c.agent, c.feature_set) not in features:

@@ -171,3 +171,77 @@ def test_kfold_splits_partition_the_levels_reproducibly():
     assert all(np.array_equal(a[1], b[1]) for a, b in zip(splits, again, strict=True))
     with pytest.raises(ValueError, match="cannot make 5 folds"):
         kfold_splits([1, 2, 3], 5)
+
+
+def test_plots_write_png_files(study, tmp_path):
+    from sbi_churn.plots.evaluation import (
+        plot_human_vs_predicted,
+        plot_mse_boxplots,
+        plot_pass_churn_scatter,
+    )
+
+    s, features = study
+    result = evaluate(features, s.human, {"draws": DrawsPredictor()})
+    one = result.predictions[result.predictions["agent"] == "ppo"]
+    one = one[one["feature_set"] == "F3"]
+    plot_mse_boxplots(result.folds, tmp_path / "fig3.png")
+    plot_pass_churn_scatter({"Human": s.human, "Draws": one}, tmp_path / "fig4.png")
+    plot_human_vs_predicted(one, tmp_path / "fig5.png", title="Draws-ppo-F3")
+    for name in ("fig3.png", "fig4.png", "fig5.png"):
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cli_features_and_evaluate_write_tables_plots_and_reports(study, tmp_path):
+    from click.testing import CliRunner
+
+    from sbi_churn.cli import main
+    from sbi_churn.io import write_table
+
+    s, _ = study
+    write_table(s.runs, tmp_path / "runs.csv")
+    write_table(s.human, tmp_path / "human.csv")
+    runner = CliRunner()
+    out = tmp_path / "features"
+    args = ["features", str(tmp_path / "runs.csv"), "--out", str(out), "--set", "F3P"]
+    result = runner.invoke(main, [*args, "--human", str(tmp_path / "human.csv")])
+    assert result.exit_code == 0, result.output
+    assert (out / "features_mcts-drl-myopic_F3P.csv").is_file()
+    assert (out / "best_run_correlation.png").is_file()
+    assert "features_ppo_F3P.csv" in (out / "features.md").read_text()
+
+    out = tmp_path / "evaluation"
+    args = [
+        "evaluate",
+        "--runs",
+        str(tmp_path / "runs.csv"),
+        "--human",
+        str(tmp_path / "human.csv"),
+    ]
+    args += ["--out", str(out), "--set", "F3", "--predictor", "baseline", "--split", "both"]
+    result = runner.invoke(main, args)
+    assert result.exit_code == 0, result.output
+    for name in ("table1.md", "table1.csv", "folds.csv", "fig3_mse_boxplots.png"):
+        assert (out / "cv" / name).is_file() and (out / "future" / name).is_file()
+    report = (out / "report.md").read_text()
+    assert "Pass rate MSE" in report and "cv/fig3_mse_boxplots.png" in report
+
+
+def test_cli_evaluate_names_a_human_level_without_runs(study, tmp_path):
+    from click.testing import CliRunner
+
+    from sbi_churn.cli import main
+    from sbi_churn.io import write_table
+
+    s, _ = study
+    write_table(s.runs[s.runs["level"] != 5], tmp_path / "runs.csv")
+    write_table(s.human, tmp_path / "human.csv")
+    args = [
+        "evaluate",
+        "--runs",
+        str(tmp_path / "runs.csv"),
+        "--human",
+        str(tmp_path / "human.csv"),
+    ]
+    result = CliRunner().invoke(main, [*args, "--out", str(tmp_path / "o")])
+    assert result.exit_code == 1
+    assert "no runs of level 5, which has telemetry" in result.output
