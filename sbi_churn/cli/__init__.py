@@ -28,6 +28,11 @@ SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
     "train-ppo": ("train", "train", "Train the PPO player (ICM curiosity); checkpoint it."),
     "features": ("features", "features", "Per-level F16/F20/F3/F3P features from a Runs table."),
     "evaluate": ("evaluate", "evaluate", "Cross-validate predictors as in the paper (Table 1)."),
+    "benchmark": (
+        "benchmark",
+        "benchmark",
+        "Build the virtual-human benchmark: skill curves, cohort, Human table.",
+    ),
 }
 
 

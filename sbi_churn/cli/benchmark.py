@@ -1,0 +1,176 @@
+"""``sbi-churn benchmark``: build the virtual-human benchmark step by step (each resumable).
+
+    sbi-churn benchmark curves --out DIR     human-like play on a grid of skills, per level
+    sbi-churn benchmark cohort --out DIR     the cohort through the ladder -> the Human table
+
+Every step reads and writes the same folder (by default the bundled
+``sbi_churn/data/benchmark``); the data card there gives the commands and settings used.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+DEFAULT_DIR = Path(__file__).resolve().parents[1] / "data" / "benchmark"
+
+
+@click.group()
+def benchmark() -> None:
+    """Build the virtual-human benchmark (a benchmark, not human data)."""
+
+
+@benchmark.command()
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False),
+    default=str(DEFAULT_DIR),
+    show_default=True,
+    help="Benchmark folder; plays go to OUT/skill_plays/.",
+)
+@click.option(
+    "--levels",
+    "n_levels",
+    type=click.IntRange(1, 168),
+    default=168,
+    show_default=True,
+    help="Play the first N levels of the committed ladder.",
+)
+@click.option(
+    "--episodes",
+    type=click.IntRange(min=1),
+    default=24,
+    show_default=True,
+    help="Episodes per (level, skill): the Monte-Carlo budget.",
+)
+@click.option(
+    "--skills",
+    "n_skills",
+    type=click.IntRange(min=2),
+    default=9,
+    show_default=True,
+    help="Points of the skill grid on [-3, 3].",
+)
+@click.option(
+    "--fidelity", type=click.Choice(["full", "planning"]), default="full", show_default=True
+)
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True)
+@click.option("--seed", type=int, default=20211018, show_default=True)
+def curves(
+    out_dir: str,
+    n_levels: int,
+    episodes: int,
+    n_skills: int,
+    fidelity: str,
+    workers: int,
+    seed: int,
+) -> None:
+    """Estimate each level's pass probability as a function of skill (resumable)."""
+    import numpy as np
+
+    from ..benchmark.skill_curves import CurveSettings, curves_from_plays, estimate_skill_curves
+    from ..errors import require
+
+    require("pymunk", "game", "Playing the game")
+    from sbi_churn.env import ladder
+
+    settings = CurveSettings(
+        skills=tuple(np.round(np.linspace(-3.0, 3.0, n_skills), 6).tolist()),
+        episodes=episodes,
+        fidelity=fidelity,
+        seed=seed,
+    )
+    out = Path(out_dir)
+    plays = estimate_skill_curves(
+        ladder()[:n_levels], out / "skill_plays", settings, workers=workers
+    )
+    skill_curves = curves_from_plays(plays)
+    _write_curves(skill_curves, out / "skill_curves.csv")
+    (out / "skill_curves_settings.json").write_text(json.dumps(settings.to_dict(), indent=2))
+    click.echo(
+        f"{out / 'skill_curves.csv'}: {skill_curves.n_levels} levels x "
+        f"{skill_curves.skill_grid.size} skills from {len(plays)} episodes."
+    )
+
+
+@benchmark.command()
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False),
+    default=str(DEFAULT_DIR),
+    show_default=True,
+    help="Benchmark folder holding skill_curves.csv.",
+)
+@click.option(
+    "--players",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Cohort size (default: the config's, 95 266).",
+)
+@click.option("--seed", type=int, default=20211018, show_default=True)
+def cohort(out_dir: str, players: int | None, seed: int) -> None:
+    """Send the cohort through the ladder; write human.csv and cohort_attempts.csv."""
+    import dataclasses
+
+    from ..benchmark.cohort import CohortConfig, simulate_cohort
+    from ..io import write_table
+
+    out = Path(out_dir)
+    skill_curves = _read_curves(out / "skill_curves.csv")
+    config = CohortConfig()
+    if players is not None:
+        config = dataclasses.replace(config, n_players=players)
+    human, attempts = simulate_cohort(skill_curves, config, seed=seed)
+    write_table(human, out / "human.csv")
+    write_table(attempts, out / "cohort_attempts.csv")
+    (out / "cohort_config.json").write_text(
+        json.dumps({"seed": seed, **config.to_dict()}, indent=2)
+    )
+    click.echo(
+        f"{out / 'human.csv'}: {len(human)} levels; pass rate "
+        f"{human['pass_rate'].min():.3f}-{human['pass_rate'].max():.3f}, churn rate "
+        f"{human['churn_rate'].min():.4f}-{human['churn_rate'].max():.4f}; "
+        f"{human['players'].iat[-1]} of {config.n_players} players reach level {len(human)}."
+    )
+
+
+def _write_curves(curves, path: Path) -> None:
+    import pandas as pd
+
+    from ..io import write_table
+
+    rows = [
+        {
+            "level": level + 1,
+            "skill": float(s),
+            "pass_probability": float(p),
+            "moves_left_ratio": float(m),
+        }
+        for level in range(curves.n_levels)
+        for s, p, m in zip(
+            curves.skill_grid,
+            curves.pass_probability[level],
+            curves.moves_left_ratio[level],
+            strict=True,
+        )
+    ]
+    write_table(pd.DataFrame(rows), path)
+
+
+def _read_curves(path: Path):
+    import pandas as pd
+
+    from ..benchmark.cohort import SkillCurves
+    from ..errors import SbiChurnError
+
+    if not path.is_file():
+        raise SbiChurnError(f"{path}: no skill curves yet; run `sbi-churn benchmark curves` first.")
+    table = pd.read_csv(path)
+    grid = sorted(table["skill"].unique())
+    wide_p = table.pivot(index="level", columns="skill", values="pass_probability")[grid]
+    wide_m = table.pivot(index="level", columns="skill", values="moves_left_ratio")[grid]
+    return SkillCurves(pd.Index(grid).to_numpy(float), wide_p.to_numpy(), wide_m.to_numpy())
