@@ -26,7 +26,7 @@ from sbi_churn.errors import SbiChurnError
 
 from .networks import ActorCritic, masked_logits
 
-__all__ = ["PPOPolicy", "load_checkpoint", "save_checkpoint"]
+__all__ = ["PPOPolicy", "export_policy", "load_checkpoint", "save_checkpoint"]
 
 
 class CheckpointError(SbiChurnError):
@@ -100,3 +100,15 @@ class PPOPolicy:
         if greedy:
             return int(np.argmax(logits))
         return int(np.argmax(logits + rng.gumbel(size=logits.shape)))
+
+
+def export_policy(src: str | Path, dst: str | Path) -> Path:
+    """Copy a checkpoint's policy alone (no ICM, no optimizer state) to ``dst``: what playing
+    needs, small enough to commit. Training cannot resume from it."""
+    meta, state = load_checkpoint(src)
+    keep = {k: state[k] for k in ("agent", "global_step", "update", "episodes")}
+    save_checkpoint(dst, meta, keep)
+    for name in ("curve.csv", "curve.png"):
+        if (Path(src) / name).is_file():
+            (Path(dst) / name).write_bytes((Path(src) / name).read_bytes())
+    return Path(dst)

@@ -46,7 +46,7 @@ class ICM(nn.Module):
         vector_dim: int,
         n_actions: int,
         obs_mode: str = "compact",
-        feature_dim: int = 128,
+        feature_dim: int = 64,
         strength: float = 0.02,
         forward_weight: float = 0.2,
     ) -> None:
@@ -63,7 +63,9 @@ class ICM(nn.Module):
         )
 
     def _surprise(self, obs, next_obs, action):
-        z, z_next = self.phi(*obs), self.phi(*next_obs)
+        # One encoder pass over both observations: half the calls, same result.
+        both = self.phi(torch.cat([obs[0], next_obs[0]]), torch.cat([obs[1], next_obs[1]]))
+        z, z_next = both.chunk(2)
         onehot = F.one_hot(action.long(), self.n_actions).float()
         predicted = self.forward_model(torch.cat([z, onehot], dim=1))
         # The forward loss trains the forward model, not the features (only the inverse loss

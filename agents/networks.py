@@ -44,8 +44,9 @@ class Encoder(nn.Module):
 
     ``rgb``: ``image_shape = (84, 84, 3)`` uint8, channels last; the ML-Agents "simple" visual
     encoder (conv 16 8x8/4, conv 32 4x4/2), pixels scaled to [0, 1]. ``compact``:
-    ``image_shape = (C, H, W)`` float, channels first (the game's occupancy grid); two 3x3
-    convolutions that keep the grid resolution, values used as given.
+    ``image_shape = (C, H, W)`` float, channels first (the game's occupancy grid); a 3x3
+    convolution at the grid's resolution (one bubble per cell) and a strided one, values used
+    as given.
     """
 
     def __init__(
@@ -65,9 +66,9 @@ class Encoder(nn.Module):
             )
         else:
             self.cnn = nn.Sequential(
-                _layer(nn.Conv2d(c, 32, 3, padding=1)),
+                _layer(nn.Conv2d(c, 16, 3, padding=1)),
                 nn.ReLU(),
-                _layer(nn.Conv2d(32, 32, 3, padding=1)),
+                _layer(nn.Conv2d(16, 32, 3, stride=2, padding=1)),
                 nn.ReLU(),
                 nn.Flatten(),
             )

@@ -45,7 +45,8 @@ class AgentSpec:
     ``move_budget_multiplier`` defaults to 4 for PPO (the paper's Sec. 4.1) and 1 (the human
     move limit) for everyone else. ``fidelity`` is the real game's; ``planning_fidelity`` the
     MCTS simulator's. ``mcts`` overrides :class:`~sbi_churn.agents.mcts.MCTSConfig` fields
-    (e.g. ``{"iterations": 50}``). ``game`` is ``"blast"`` or ``"toy"`` (tests).
+    (e.g. ``{"iterations": 50}``). ``game`` is ``"blast"`` or ``"toy"`` (tests); a
+    ``levels_folder`` of ``level_NNN.json`` files replaces the committed ladder.
     """
 
     name: str
@@ -55,6 +56,7 @@ class AgentSpec:
     planning_fidelity: str = "planning"
     mcts: dict = field(default_factory=dict)
     game: str = "blast"
+    levels_folder: str | None = None
 
     def __post_init__(self) -> None:
         if self.name not in AGENTS:
@@ -100,9 +102,12 @@ def make_game(spec: AgentSpec, level: int, seed: int, fidelity: str) -> Any:
         from .toy_game import make_toy_game
 
         return make_toy_game(level, seed, spec.multiplier)
-    from sbi_churn.env import BlastGame
+    from sbi_churn.env import BlastGame, load_level
 
-    lvl = _ladder()[level - 1]
+    if spec.levels_folder is not None:
+        lvl = load_level(f"{spec.levels_folder}/level_{int(level):03d}.json")
+    else:
+        lvl = _ladder()[level - 1]
     budget = max(1, round(lvl.move_limit * spec.multiplier))
     return BlastGame(lvl, seed=seed, move_budget=budget, fidelity=fidelity)
 

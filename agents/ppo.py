@@ -27,7 +27,7 @@ from .icm import ICM
 from .ppo_losses import clipped_policy_loss, entropy_bonus, gae, value_loss
 from .vec_env import EnvSpec, VecEnv
 
-__all__ = ["PPOConfig", "train_ppo"]
+__all__ = ["PPOConfig", "plot_curve", "train_ppo", "untrained_checkpoint"]
 
 
 @dataclass
@@ -50,7 +50,7 @@ class PPOConfig:
     clip_value_loss: bool = True  # CleanRL detail
     normalise_advantages: bool = True  # CleanRL detail (per minibatch)
     icm_forward_weight: float = 0.2  # Pathak et al. beta
-    icm_feature_dim: int = 128  # ours
+    icm_feature_dim: int = 64  # ours
     hidden: int = 256  # ours: encoder width
     torch_threads: int = 1  # 2 shared cores: one for torch, the rest for env workers
     n_workers: int = 0  # env subprocesses (0: step the envs in this process)
@@ -95,7 +95,7 @@ def train_ppo(
     meta = {
         "config": asdict(config),
         "env": env.to_dict(),
-        "levels": list(levels),
+        "levels": [lv if isinstance(lv, int) else str(getattr(lv, "name", lv)) for lv in levels],
         "image_shape": list(image_shape),
         "vector_dim": int(vector_dim),
         "n_actions": int(n_actions),
@@ -110,6 +110,7 @@ def train_ppo(
         config.curiosity_strength,
         config.icm_forward_weight,
     )
+    use_icm = config.curiosity_strength > 0  # strength 0 switches curiosity off entirely
     params = list(agent.parameters()) + list(icm.parameters())
     optimizer = torch.optim.Adam(params, lr=config.learning_rate, eps=1e-5)
     global_step, update, episodes = 0, 0, 0
@@ -119,7 +120,7 @@ def train_ppo(
         icm.load_state_dict(state["icm"])
         optimizer.load_state_dict(state["optimizer"])
         global_step, update, episodes = state["global_step"], state["update"], state["episodes"]
-    _truncate_curve(out, update)
+    _truncate_curve(out, update)  # without a checkpoint: update 0, a fresh curve
     num_updates = max(1, config.total_steps // (n_envs * horizon))
 
     # Rollout storage, (T, N, ...): one row per step of every environment.
@@ -156,11 +157,13 @@ def train_ppo(
             following_images = torch.cat([images[1:], next_image[None]])
             following_vectors = torch.cat([vectors[1:], next_vector[None]])
             with torch.no_grad():
-                intrinsic = icm.intrinsic_reward(
-                    (flat(images), flat(vectors)),
-                    (flat(following_images), flat(following_vectors)),
-                    flat(actions),
-                ).reshape(horizon, n_envs) * (1.0 - dones)
+                intrinsic = torch.zeros_like(rewards)
+                if use_icm:
+                    intrinsic = icm.intrinsic_reward(
+                        (flat(images), flat(vectors)),
+                        (flat(following_images), flat(following_vectors)),
+                        flat(actions),
+                    ).reshape(horizon, n_envs) * (1.0 - dones)
                 last_value = agent(next_image, next_vector)[1]
             advantages, returns = gae(
                 rewards + intrinsic, values, dones, last_value, config.gamma, config.gae_lambda
@@ -196,12 +199,14 @@ def train_ppo(
                         config.clip if config.clip_value_loss else None,
                     )
                     ent = entropy_bonus(entropy)
-                    icm_loss, inv_loss, fwd_loss = icm.loss(
-                        (b_img[idx], b_vec[idx]),
-                        (b_next_img[idx], b_next_vec[idx]),
-                        b_act[idx],
-                        b_live[idx],
-                    )
+                    icm_loss = inv_loss = fwd_loss = torch.zeros(())
+                    if use_icm:
+                        icm_loss, inv_loss, fwd_loss = icm.loss(
+                            (b_img[idx], b_vec[idx]),
+                            (b_next_img[idx], b_next_vec[idx]),
+                            b_act[idx],
+                            b_live[idx],
+                        )
                     loss = pg + config.value_coef * vl - config.entropy_coef * ent + icm_loss
                     optimizer.zero_grad()
                     loss.backward()
@@ -343,3 +348,26 @@ def plot_curve(out: str | Path) -> Path:
     fig.savefig(out / "curve.png", dpi=100)
     plt.close(fig)
     return out / "curve.png"
+
+
+def untrained_checkpoint(
+    out: str | Path, env: EnvSpec, level, config: PPOConfig | None = None, seed: int = 0
+) -> Path:
+    """A checkpoint of a freshly initialised policy for ``env`` (shapes read from ``level``):
+    what benchmarks time and tests play with when no trained policy is at hand."""
+    config = config or PPOConfig()
+    torch.manual_seed(seed)
+    probe = env.make(level, 0)
+    obs, info = probe.reset(seed=0)
+    image_shape, vector_dim = np.asarray(obs["image"]).shape, np.asarray(obs["vector"]).shape[0]
+    meta = {
+        "config": asdict(config),
+        "env": env.to_dict(),
+        "levels": [],
+        "image_shape": list(image_shape),
+        "vector_dim": int(vector_dim),
+        "n_actions": int(np.asarray(info["action_mask"]).shape[0]),
+    }
+    state = {"agent": build_agent(meta).state_dict(), "global_step": 0, "update": 0, "episodes": 0}
+    save_checkpoint(out, meta, state)
+    return Path(out)

@@ -25,21 +25,26 @@ __all__ = ["EnvSpec", "VecEnv"]
 
 @dataclass(frozen=True)
 class EnvSpec:
-    """What environment to build. ``game`` is ``"blast"`` (the real game) or ``"toy"``."""
+    """What environment to build. ``game`` is ``"blast"`` (the real game) or ``"toy"``; a
+    ``levels_folder`` of ``level_NNN.json`` files replaces the committed ladder."""
 
     game: str = "blast"
     obs_mode: str = "compact"
     move_budget_multiplier: float = 4.0  # Sec. 4.1: the agent gets 4 x the human move limit
     fidelity: str = "full"
+    levels_folder: str | None = None  # level_NNN.json files instead of the committed ladder
 
-    def make(self, level: int, seed: int) -> Any:
-        """A Gymnasium-style environment for ``level`` (reset it with ``seed``)."""
+    def make(self, level: Any, seed: int) -> Any:
+        """A Gymnasium-style environment for ``level`` (a 1-based ladder index, or for the real
+        game also a ``Level`` or a level file); reset it with ``seed``."""
         if self.game == "toy":
             from .toy_game import ToyEnv
 
             return ToyEnv(level, move_budget_multiplier=self.move_budget_multiplier)
         from sbi_churn.env import BlastPuzzleEnv
 
+        if self.levels_folder is not None and isinstance(level, int | np.integer):
+            level = f"{self.levels_folder}/level_{int(level):03d}.json"
         return BlastPuzzleEnv(
             level=level,
             obs_mode=self.obs_mode,
@@ -63,10 +68,12 @@ class _EnvSlot:
         self.length = 0
 
     def reset(self) -> tuple[dict, np.ndarray]:
-        self.level = int(self.levels[self.rng.integers(len(self.levels))])
-        if self.level not in self.envs:
-            self.envs[self.level] = self.spec.make(self.level, 0)
-        self.env = self.envs[self.level]
+        k = int(self.rng.integers(len(self.levels)))
+        if k not in self.envs:
+            self.envs[k] = self.spec.make(self.levels[k], 0)
+        self.env = self.envs[k]
+        level = self.levels[k]
+        self.level = int(level) if isinstance(level, int | np.integer) else str(level.name)
         obs, info = self.env.reset(seed=int(self.rng.integers(2**31)))
         self.episode_return, self.length = 0.0, 0
         return obs, np.asarray(info["action_mask"], dtype=bool)
@@ -138,7 +145,8 @@ class VecEnv:
     spec:
         What to build.
     levels:
-        Levels sampled (uniformly, per episode) for each new episode.
+        Levels sampled (uniformly, per episode) for each new episode: ladder indices, or
+        anything else :meth:`EnvSpec.make` accepts.
     n_envs, n_workers:
         Environments, and processes they are spread over.
     seed:

@@ -121,3 +121,16 @@ def test_the_four_variants_differ_only_by_rollout_policy_and_gamma():
     for c in VARIANTS.values():
         assert (c.iterations, c.rollout_moves) == (200, 10)
         assert c.exploration == pytest.approx(2**0.5)
+
+
+def test_drl_variants_sample_rollouts_from_a_ppo_policy(tmp_path):
+    pytest.importorskip("torch")
+    from sbi_churn.agents.players import AgentSpec, play_run
+    from sbi_churn.agents.ppo import PPOConfig, untrained_checkpoint
+    from sbi_churn.agents.vec_env import EnvSpec
+
+    folder = untrained_checkpoint(tmp_path / "ppo", EnvSpec(game="toy"), 1, PPOConfig(hidden=16))
+    spec = AgentSpec("mcts-drl-myopic", checkpoint=str(folder), game="toy", mcts={"iterations": 10})
+    row = play_run(spec, level=1, seed=3)
+    assert row == {**play_run(spec, level=1, seed=3), "wall_s": row["wall_s"]}
+    assert row["moves_used"] >= 1

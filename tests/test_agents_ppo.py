@@ -10,7 +10,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from sbi_churn.agents.checkpoint import PPOPolicy, load_checkpoint  # noqa: E402
+from sbi_churn.agents.checkpoint import PPOPolicy, export_policy, load_checkpoint  # noqa: E402
 from sbi_churn.agents.icm import ICM  # noqa: E402
 from sbi_churn.agents.networks import MaskedCategorical  # noqa: E402
 from sbi_churn.agents.ppo import PPOConfig, train_ppo  # noqa: E402
@@ -128,7 +128,9 @@ def test_training_writes_a_checkpoint_that_loads_with_weights_only_and_resumes(t
     curve = (out / "curve.csv").read_text().strip().splitlines()
     assert [line.split(",")[0] for line in curve[1:]] == ["1", "2", "3"]
 
-    policy = PPOPolicy(out)
+    small = export_policy(out, tmp_path / "policy")
+    assert set(load_checkpoint(small)[1]) == {"agent", "global_step", "update", "episodes"}
+    policy = PPOPolicy(small)
     rng = np.random.default_rng(0)
     game = make_toy_game(4, seed=1)
     for _ in range(20):

@@ -26,6 +26,7 @@ SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
     "ladder": ("ladder", "ladder", "Generate the level ladder; render a contact sheet of levels."),
     "playtest": ("playtest", "playtest", "Let an AI player play levels many times; write Runs."),
     "train-ppo": ("train", "train", "Train the PPO player (ICM curiosity); checkpoint it."),
+    "table2": ("table2", "table2", "The paper's Table 2: MCTS variants and PPO, hardest levels."),
     "features": ("features", "features", "Per-level F16/F20/F3/F3P features from a Runs table."),
     "evaluate": ("evaluate", "evaluate", "Cross-validate predictors as in the paper (Table 1)."),
     "benchmark": (

@@ -59,6 +59,12 @@ AGENT_NAMES = [
     help="Move budget as a multiple of the human limit (default 4 for ppo, else 1).",
 )
 @click.option(
+    "--levels-folder",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Folder of level_NNN.json files to use instead of the committed ladder.",
+)
+@click.option(
     "--fidelity",
     type=click.Choice(["full", "planning"]),
     default="full",
@@ -89,6 +95,7 @@ def playtest(
     address,
     chunk_size,
     move_multiplier,
+    levels_folder,
     fidelity,
     planning_fidelity,
     iterations,
@@ -108,6 +115,7 @@ def playtest(
         checkpoint=checkpoint,
         move_budget_multiplier=move_multiplier,
         fidelity=fidelity,
+        levels_folder=levels_folder,
         planning_fidelity=planning_fidelity,
         mcts={"iterations": iterations} if iterations else {},
     )

@@ -42,6 +42,12 @@ import click
 @click.option("--horizon", type=click.IntRange(min=1), default=None)
 @click.option("--minibatch-size", type=click.IntRange(min=1), default=None)
 @click.option(
+    "--levels-folder",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Folder of level_NNN.json files to use instead of the committed ladder.",
+)
+@click.option(
     "--fidelity", type=click.Choice(["full", "planning"]), default="full", show_default=True
 )
 @click.option("--seed", type=int, default=0, show_default=True)
@@ -58,6 +64,7 @@ def train(
     buffer_size,
     horizon,
     minibatch_size,
+    levels_folder,
     fidelity,
     seed,
     threads,
@@ -80,6 +87,6 @@ def train(
         torch_threads=threads,
         **{k: v for k, v in overrides.items() if v is not None},
     )
-    env = EnvSpec(obs_mode=obs_mode, fidelity=fidelity)
+    env = EnvSpec(obs_mode=obs_mode, fidelity=fidelity, levels_folder=levels_folder)
     path = train_ppo(config, env, parse_levels(levels), out, resume=not fresh)
     click.echo(f"{path}: checkpoint written (curve in {path / 'curve.png'}).")

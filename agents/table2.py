@@ -1,0 +1,141 @@
+"""The paper's Table 2: the four MCTS variants and PPO on the five hardest levels.
+
+For each method and level: the AI pass rate, the average moves-left ratio and the average
+cleared-goal percentage (Section 5.1.3). The hardest levels are those with the lowest human
+pass rate when a Human table is given (the virtual-human benchmark, or a studio's telemetry);
+otherwise, until one exists, the five with the lowest goal-greedy pass rate, measured by
+playing goal-greedy on every level (saved and resumed like any playtest).
+
+Every run is an ordinary playtest (:func:`~sbi_churn.agents.runner.playtest`) written under the
+output folder, so the command resumes where it stopped and its Runs tables feed the features.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from sbi_churn.tables import add_run_metrics
+
+from .players import AgentSpec
+from .runner import playtest
+
+__all__ = ["METHODS", "hardest_levels", "run_table2", "summarise", "to_markdown"]
+
+#: Table 2's rows, in the paper's order.
+METHODS = ("mcts-vanilla", "mcts-drl", "mcts-myopic", "mcts-drl-myopic", "ppo")
+LABELS = {
+    "mcts-vanilla": "Vanilla MCTS",
+    "mcts-drl": "DRL MCTS",
+    "mcts-myopic": "Myopic MCTS",
+    "mcts-drl-myopic": "DRL-Myopic MCTS",
+    "ppo": "DRL (PPO)",
+}
+
+
+def hardest_levels(rates: pd.DataFrame, n: int = 5, column: str = "pass_rate") -> list[int]:
+    """The ``n`` levels with the lowest ``column`` (ties: the earlier level), ascending."""
+    order = rates.sort_values([column, "level"]).head(n)
+    return sorted(int(level) for level in order["level"])
+
+
+def summarise(runs: pd.DataFrame) -> pd.DataFrame:
+    """Per (agent, level): ``pass_rate``, ``moves_left_ratio``, ``goals_cleared_pct`` (means
+    over runs), ``runs``, and the fidelity columns the runs state."""
+    df = add_run_metrics(runs)
+    extras = [c for c in ("fidelity", "planning_fidelity", "iterations") if c in df]
+    out = df.groupby(["agent", "level"], sort=True).agg(
+        pass_rate=("passed", "mean"),
+        moves_left_ratio=("moves_left_ratio", "mean"),
+        goals_cleared_pct=("goals_cleared_pct", "mean"),
+        runs=("run", "size"),
+        **{c: (c, "first") for c in extras},
+    )
+    return out.reset_index()
+
+
+def to_markdown(summary: pd.DataFrame) -> str:
+    """The paper's layout: one row per method; pass rate, moves-left ratio and cleared-goal
+    percentage, one column per level each."""
+    levels = sorted(summary["level"].unique())
+    metrics = [
+        ("pass_rate", "Pass rate"),
+        ("moves_left_ratio", "Moves left ratio"),
+        ("goals_cleared_pct", "Cleared goals"),
+    ]
+    head = ["Method"] + [f"{label} L{lv}" for _, label in metrics for lv in levels]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for agent in [m for m in METHODS if m in set(summary["agent"])]:
+        mine = summary[summary["agent"] == agent].set_index("level")
+        cells = [LABELS[agent]]
+        for column, _ in metrics:
+            cells += [f"{mine.at[lv, column]:.2f}" if lv in mine.index else "" for lv in levels]
+        lines.append("| " + " | ".join(cells) + " |")
+    notes = []
+    for agent in [m for m in METHODS if m in set(summary["agent"])]:
+        row = summary[summary["agent"] == agent].iloc[0]
+        how = f"{int(row['runs'])} runs per level, game fidelity {row.get('fidelity', 'full')}"
+        if agent.startswith("mcts"):
+            how += (
+                f", {int(row['iterations'])} iterations per move, planning fidelity "
+                f"{row['planning_fidelity']}"
+            )
+        notes.append(f"- {LABELS[agent]}: {how}.")
+    return "\n".join([*lines, "", *notes]) + "\n"
+
+
+def run_table2(
+    out: str | Path,
+    checkpoint: str,
+    human: pd.DataFrame | None = None,
+    levels: list[int] | None = None,
+    mcts_runs: int = 20,
+    ppo_runs: int = 100,
+    greedy_runs: int = 10,
+    workers: int = 1,
+    backend: str = "local",
+    address: str | None = None,
+    iterations: int | None = None,
+    planning_fidelity: str = "planning",
+    methods=METHODS,
+    progress: bool = True,
+) -> tuple[pd.DataFrame, str]:
+    """Play Table 2's experiment; write ``table2.csv`` and ``table2.md`` under ``out``.
+
+    ``levels`` fixes the levels; else the five hardest by ``human`` pass rate; else by
+    goal-greedy pass rate over ``greedy_runs`` runs of every ladder level.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    common = dict(workers=workers, backend=backend, address=address, progress=progress)
+    if levels is None:
+        if human is not None:
+            levels = hardest_levels(human)
+        else:
+            from sbi_churn.env import N_LEVELS
+
+            greedy = playtest(
+                AgentSpec("greedy"),
+                range(1, N_LEVELS + 1),
+                greedy_runs,
+                out / "runs_greedy.csv",
+                **common,
+            )
+            rates = greedy.groupby("level")["passed"].mean().rename("pass_rate").reset_index()
+            levels = hardest_levels(rates)
+    tables = []
+    for method in methods:
+        spec = AgentSpec(
+            method,
+            checkpoint=checkpoint if (method == "ppo" or "drl" in method) else None,
+            planning_fidelity=planning_fidelity,
+            mcts={"iterations": iterations} if iterations else {},
+        )
+        runs = ppo_runs if method == "ppo" else mcts_runs
+        tables.append(playtest(spec, levels, runs, out / f"runs_{method}.csv", **common))
+    summary = summarise(pd.concat(tables, ignore_index=True))
+    summary.to_csv(out / "table2.csv", index=False)
+    markdown = to_markdown(summary)
+    (out / "table2.md").write_text(markdown)
+    return summary, markdown

@@ -1,0 +1,85 @@
+"""``sbi-churn table2``: the four MCTS variants and PPO on the five hardest levels."""
+
+from __future__ import annotations
+
+import click
+
+
+@click.command()
+@click.option(
+    "--checkpoint",
+    type=click.Path(file_okay=False),
+    required=True,
+    help="PPO checkpoint folder (PPO and the DRL MCTS variants).",
+)
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False),
+    required=True,
+    help="Folder for the Runs tables, table2.csv and table2.md.",
+)
+@click.option(
+    "--human",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Human table: the hardest levels are those with the lowest pass rate.",
+)
+@click.option("--levels", default=None, help="Use these levels instead, e.g. 116,120,130.")
+@click.option("--mcts-runs", type=click.IntRange(min=1), default=20, show_default=True)
+@click.option("--ppo-runs", type=click.IntRange(min=1), default=100, show_default=True)
+@click.option(
+    "--greedy-runs",
+    type=click.IntRange(min=1),
+    default=10,
+    show_default=True,
+    help="Goal-greedy runs per level to rank levels when no Human table is given.",
+)
+@click.option(
+    "--iterations",
+    type=click.IntRange(min=1),
+    default=None,
+    help="MCTS iterations per move (default: the paper's 200).",
+)
+@click.option(
+    "--planning-fidelity",
+    type=click.Choice(["full", "planning"]),
+    default="planning",
+    show_default=True,
+)
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True)
+@click.option("--backend", type=click.Choice(["local", "ray"]), default="local", show_default=True)
+@click.option("--address", default=None, help="Ray cluster address (with --backend ray).")
+def table2(
+    checkpoint,
+    out,
+    human,
+    levels,
+    mcts_runs,
+    ppo_runs,
+    greedy_runs,
+    iterations,
+    planning_fidelity,
+    workers,
+    backend,
+    address,
+) -> None:
+    """Play the paper's Table 2 experiment and write it as Markdown and CSV (resumable)."""
+    from sbi_churn.agents.runner import parse_levels
+    from sbi_churn.agents.table2 import run_table2
+    from sbi_churn.io import read_human
+
+    _, markdown = run_table2(
+        out,
+        checkpoint,
+        human=read_human(human) if human else None,
+        levels=parse_levels(levels) if levels else None,
+        mcts_runs=mcts_runs,
+        ppo_runs=ppo_runs,
+        greedy_runs=greedy_runs,
+        workers=workers,
+        backend=backend,
+        address=address,
+        iterations=iterations,
+        planning_fidelity=planning_fidelity,
+    )
+    click.echo(markdown)

@@ -1,0 +1,28 @@
+"""Table 2: hardest levels, per-method summaries and the Markdown layout."""
+
+from __future__ import annotations
+
+import pandas as pd
+import pytest
+from sbi_churn.agents.players import AgentSpec
+from sbi_churn.agents.runner import playtest
+from sbi_churn.agents.table2 import hardest_levels, summarise, to_markdown
+
+
+def test_hardest_levels_are_the_lowest_pass_rates():
+    rates = pd.DataFrame(
+        {"level": [1, 2, 3, 4, 5, 6, 7], "pass_rate": [0.9, 0.1, 0.5, 0.1, 0.2, 0.8, 0.3]}
+    )
+    assert hardest_levels(rates) == [2, 3, 4, 5, 7]
+
+
+def test_summary_and_markdown_state_rates_and_how_runs_were_made(tmp_path):
+    spec = AgentSpec("mcts-vanilla", game="toy", mcts={"iterations": 5})
+    runs = playtest(spec, [1, 2], 3, tmp_path / "r.csv", progress=False)
+    summary = summarise(runs)
+    assert list(summary["runs"]) == [3, 3]
+    mine = runs[runs["level"] == 1]
+    assert summary.loc[0, "pass_rate"] == pytest.approx(mine["passed"].mean())
+    text = to_markdown(summary)
+    assert "| Vanilla MCTS |" in text and "Pass rate L1" in text
+    assert "5 iterations per move, planning fidelity planning" in text
