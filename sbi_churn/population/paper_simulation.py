@@ -125,10 +125,12 @@ class SimulationResult:
 class PopulationSimulator:
     """Simulates one population (fixed ``n_players`` and ``seed``) for any parameters.
 
-    Every draw comes from a generator keyed by ``(seed, level, block of attempts)`` and covers
-    all ``n_players``, so a player's dice do not depend on who else is still playing. With
-    ``cache`` the blocks a run needed are kept and reused by later runs (memory: ``4 *
-    n_players`` bytes per attempt of a block); results are the same with or without it.
+    Every draw is a fixed function of ``(seed, player, level, attempt)``, so a player's dice do
+    not depend on the parameters or on who else is still playing: the first ``first_block``
+    attempts of a level come from a generator keyed by ``(seed, level)`` for the whole cohort,
+    later attempts (few players make them) from a counter-based hash for those players only.
+    With ``cache`` the first blocks are kept for later runs (``4 * n_players * first_block``
+    bytes per level); results are the same with or without it.
 
     Parameters
     ----------
@@ -141,7 +143,8 @@ class PopulationSimulator:
     max_attempts:
         Cap on attempts per level (persistence is capped at ``max_attempts - 1`` failures).
     first_block:
-        Attempts in the first two blocks of draws; later blocks double.
+        Attempts drawn for the whole cohort at each level; later attempts are drawn in
+        doubling blocks for the players still trying.
     cache:
         Keep generated blocks in memory (for repeated runs, e.g. by CMA-ES).
     """
@@ -167,19 +170,50 @@ class PopulationSimulator:
         self._skill_z = traits.standard_normal(n_players)
         self._persistence_u = traits.random(n_players)
         self._boredom_u = traits.random(n_players)
-        # Lazily filled (level, block) -> noise; blocks are generated once and reused.
-        self._cache: dict[tuple[int, int], np.ndarray] | None = {} if cache else None
+        if max_attempts > 256 or n_players >= 2**32 or n_levels >= 2**24:
+            raise ValueError("the attempt-noise hash supports <= 256 attempts, < 2^32 players")
+        self._seed_hash = _splitmix64(np.array([seed], dtype=np.uint64))[0]
+        # Lazily filled level -> noise of the first block; generated once and reused.
+        self._cache: dict[int, np.ndarray] | None = {} if cache else None
         self._boredom_cache: dict[int, np.ndarray] | None = {} if cache else None
         self._gamma_cache: tuple[float, np.ndarray] = (np.nan, np.empty(0))
 
     def block_size(self, block: int) -> int:
-        """Attempts in block ``block``: ``first_block`` twice, then doubling (4, 4, 8, 16, ...)."""
+        """Attempts in block ``block``: ``first_block`` twice, then doubling (4, 4, 8, 16, ...).
+
+        Blocks after the first only batch the work: the draws do not depend on them.
+        """
         return self.first_block * 2 ** max(0, block - 1)
 
-    def _block(self, level: int, block: int) -> np.ndarray:
-        """Attempt noise of all players for one block of attempts, ``(n_players, size)``."""
-        rng = np.random.default_rng([self.seed, level + 1, block + 1])
-        return rng.standard_normal((self.n_players, self.block_size(block)), np.float32)
+    def _first_block(self, level: int) -> np.ndarray:
+        """Noise of every player's first ``first_block`` attempts at a level, ``(n_players, K)``.
+
+        Nearly every player makes these attempts, so they are drawn for the whole cohort at
+        once (fast, and cached).
+        """
+        if self._cache is not None and level in self._cache:
+            return self._cache[level]
+        rng = np.random.default_rng([self.seed, level + 1, 1])
+        noise = rng.standard_normal((self.n_players, self.first_block), np.float32)
+        if self._cache is not None:
+            self._cache[level] = noise
+        return noise
+
+    def _later_noise(self, level: int, players: np.ndarray, first: int, size: int) -> np.ndarray:
+        """Noise of attempts ``first .. first + size - 1`` of the given players, ``(n, size)``.
+
+        Few players get this far, so the draws are made for them only, from a counter-based
+        hash (SplitMix64) of ``(seed, level, player, attempt)``: a player's dice do not depend
+        on who else is still trying.
+        """
+        key = (
+            (np.uint64(level) << np.uint64(40))
+            | (players.astype(np.uint64)[:, None] << np.uint64(8))
+            | np.arange(first, first + size, dtype=np.uint64)[None, :]
+        )
+        z = _splitmix64(key ^ self._seed_hash)
+        u = ((z >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
+        return special.ndtri(u).astype(np.float32)
 
     def _standard_persistence(self, shape: float) -> np.ndarray:
         """Gamma(shape) / shape quantiles of the players' persistence uniforms (mean 1)."""
@@ -195,14 +229,6 @@ class PopulationSimulator:
         if self._boredom_cache is not None:
             self._boredom_cache[level] = draw
         return draw
-
-    def _noise(self, level: int, block: int) -> np.ndarray:
-        if self._cache is None:
-            return self._block(level, block)
-        key = (level, block)
-        if key not in self._cache:
-            self._cache[key] = self._block(level, block)
-        return self._cache[key]
 
     def run(self, difficulty: np.ndarray, params: PopulationParams) -> SimulationResult:
         """Simulate the cohort through levels with normalised difficulty ``(n_levels,)``."""
@@ -236,17 +262,22 @@ class PopulationSimulator:
             attempts = np.zeros(n_active, dtype=np.int64)
             passed = np.zeros(n_active, dtype=bool)
             open_ = np.arange(n_active)
-            block = 0
+            block, first = 0, 0
             while open_.size:
                 K = self.block_size(block)
                 if K not in steps:
                     steps[K] = g * np.arange(K, dtype=np.float32)
-                noise = self._noise(level, block)[active[open_]]
+                if block == 0:
+                    noise = self._first_block(level)[active[open_]]
+                else:
+                    noise = self._later_noise(level, active[open_], first, K)
+                first += K
                 success = noise - steps[K] > gap[open_, None]
                 if left[open_].min() < K:  # some players fail out inside this block
                     success &= np.arange(K) < left[open_, None]
-                any_success = success.any(axis=1)
-                used = np.where(any_success, np.argmax(success, axis=1) + 1, K)
+                first_success = np.argmax(success, axis=1)
+                any_success = success[np.arange(len(open_)), first_success]
+                used = np.where(any_success, first_success + 1, K)
                 used = np.minimum(used, left[open_])
                 attempts[open_] += used
                 left[open_] -= used
@@ -273,6 +304,20 @@ class PopulationSimulator:
             pass_rate_se=out["pass_se"],
             churn_rate_se=out["churn_se"],
         )
+
+
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
+_MIX2 = np.uint64(0x94D049BB133111EB)
+
+
+def _splitmix64(x: np.ndarray) -> np.ndarray:
+    """SplitMix64 finaliser, elementwise on uint64 (wrapping arithmetic is intended)."""
+    with np.errstate(over="ignore"):
+        z = x + _GOLDEN
+        z = (z ^ (z >> np.uint64(30))) * _MIX1
+        z = (z ^ (z >> np.uint64(27))) * _MIX2
+        return z ^ (z >> np.uint64(31))
 
 
 def simulate_population(
