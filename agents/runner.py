@@ -106,6 +106,8 @@ class RunStore:
         df = pd.concat(frames, ignore_index=True)
         key = list(RUNS.key)
         df = df.drop_duplicates(key, keep="first").sort_values(key).reset_index(drop=True)
+        contract = list(RUNS.column_names)
+        df = df[contract + [c for c in df.columns if c not in contract]]
         return validate_runs(df, source=str(self.parts))
 
     def done(self, agent: str) -> set[tuple[int, int]]:

@@ -99,6 +99,7 @@ def run_table2(
     iterations: int | None = None,
     planning_fidelity: str = "planning",
     methods=METHODS,
+    levels_folder: str | None = None,
     progress: bool = True,
 ) -> tuple[pd.DataFrame, str]:
     """Play Table 2's experiment; write ``table2.csv`` and ``table2.md`` under ``out``.
@@ -116,7 +117,7 @@ def run_table2(
             from sbi_churn.env import N_LEVELS
 
             greedy = playtest(
-                AgentSpec("greedy"),
+                AgentSpec("greedy", levels_folder=levels_folder),
                 range(1, N_LEVELS + 1),
                 greedy_runs,
                 out / "runs_greedy.csv",
@@ -130,6 +131,7 @@ def run_table2(
             method,
             checkpoint=checkpoint if (method == "ppo" or "drl" in method) else None,
             planning_fidelity=planning_fidelity,
+            levels_folder=levels_folder,
             mcts={"iterations": iterations} if iterations else {},
         )
         runs = ppo_runs if method == "ppo" else mcts_runs

@@ -49,6 +49,18 @@ import click
 @click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True)
 @click.option("--backend", type=click.Choice(["local", "ray"]), default="local", show_default=True)
 @click.option("--address", default=None, help="Ray cluster address (with --backend ray).")
+@click.option(
+    "--levels-folder",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Folder of level_NNN.json files to use instead of the committed ladder.",
+)
+@click.option(
+    "--methods",
+    default="mcts-vanilla,mcts-drl,mcts-myopic,mcts-drl-myopic,ppo",
+    show_default=True,
+    help="Table rows to play (comma-separated agent names).",
+)
 def table2(
     checkpoint,
     out,
@@ -62,6 +74,8 @@ def table2(
     workers,
     backend,
     address,
+    levels_folder,
+    methods,
 ) -> None:
     """Play the paper's Table 2 experiment and write it as Markdown and CSV (resumable)."""
     from sbi_churn.agents.runner import parse_levels
@@ -81,5 +95,7 @@ def table2(
         address=address,
         iterations=iterations,
         planning_fidelity=planning_fidelity,
+        levels_folder=levels_folder,
+        methods=tuple(m.strip() for m in methods.split(",") if m.strip()),
     )
     click.echo(markdown)
