@@ -1,0 +1,255 @@
+"""MCMC and model-fit diagnostics of a posterior, with plain-words warnings.
+
+:func:`diagnose` reads an ArviZ object (either stack, through :mod:`sbi_churn.arviz_compat`) and
+returns a :class:`DiagnosticsReport`: the per-parameter table (mean, sd, interval, R-hat, bulk
+and tail ESS), divergent transitions per chain, E-BFMI per chain, PSIS-LOO (elpd and Pareto-k)
+per observed site, and one warning for each check that fails. The thresholds are the usual
+ones (Vehtari et al. 2021 for R-hat and ESS; Betancourt 2016 for E-BFMI; Vehtari et al. 2024 for
+Pareto-k):
+
+=================  ==========  ==================================================
+check              warns when  what it means
+=================  ==========  ==================================================
+R-hat              > 1.01      chains disagree: the sampler has not converged
+bulk ESS           < 400       too few effectively independent draws for means
+tail ESS           < 400       too few for the interval ends (5 %, 95 %)
+divergences        > 0         the sampler met curvature it cannot follow: biased
+E-BFMI             < 0.3       momentum resampling explores the energy poorly
+Pareto-k           > 0.7       LOO is unreliable there: an influential observation
+=================  ==========  ==================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from . import arviz_compat as azc
+
+__all__ = ["THRESHOLDS", "DiagnosticsReport", "diagnose"]
+
+#: The limits each check uses (see the module docstring).
+THRESHOLDS = {"r_hat": 1.01, "ess_bulk": 400.0, "ess_tail": 400.0, "bfmi": 0.3, "pareto_k": 0.7}
+
+
+@dataclass
+class DiagnosticsReport:
+    """What :func:`diagnose` found.
+
+    Attributes
+    ----------
+    parameters:
+        :func:`sbi_churn.arviz_compat.summary` table, one row per scalar entry.
+    n_chains, n_draws:
+        Chains and kept draws per chain.
+    divergences:
+        Divergent transitions per chain, ``(n_chains,)``; ``None`` if not recorded.
+    bfmi:
+        E-BFMI per chain, ``(n_chains,)``; ``None`` if energies were not recorded.
+    loo:
+        Observed site (or ``a+b`` for the joint, whole-level LOO) -> LOO result.
+    warnings:
+        One plain-words message per failed check: what is wrong, what it means, what to try.
+    """
+
+    parameters: pd.DataFrame
+    n_chains: int
+    n_draws: int
+    divergences: np.ndarray | None
+    bfmi: np.ndarray | None
+    loo: dict[str, azc.LooResult] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        """True when every check passed."""
+        return not self.warnings
+
+    def by_variable(self) -> pd.DataFrame:
+        """Worst case per variable: max R-hat, min bulk and tail ESS, number of entries."""
+        grouped = self.parameters.groupby("variable", sort=False)
+        return pd.DataFrame(
+            {
+                "entries": grouped.size(),
+                "r_hat_max": grouped["r_hat"].max(),
+                "ess_bulk_min": grouped["ess_bulk"].min(),
+                "ess_tail_min": grouped["ess_tail"].min(),
+            }
+        )
+
+    def to_markdown(self) -> str:
+        """The report as Markdown: verdict, warnings, sampler checks, LOO, parameter tables."""
+        lines = ["# Posterior diagnostics", ""]
+        lines.append(f"{self.n_chains} chains x {self.n_draws} draws.")
+        lines.append("")
+        if self.ok:
+            lines += ["**All checks passed.**", ""]
+        else:
+            lines += [f"**{len(self.warnings)} check(s) failed:**", ""]
+            lines += [f"- {w}" for w in self.warnings]
+            lines.append("")
+        lines += ["## Sampler", "", "| chain | divergences | E-BFMI |", "|---|---|---|"]
+        for c in range(self.n_chains):
+            div = "n/a" if self.divergences is None else str(int(self.divergences[c]))
+            bf = "not recorded" if self.bfmi is None else f"{self.bfmi[c]:.3f}"
+            lines.append(f"| {c} | {div} | {bf} |")
+        lines.append("")
+        if self.loo:
+            lines += ["## PSIS-LOO", ""]
+            lines += ["| observed | elpd | se | p_loo | k <= 0.7 | 0.7 < k <= 1 | k > 1 |"]
+            lines += ["|---|---|---|---|---|---|---|"]
+            for name, res in self.loo.items():
+                counts = list(res.k_counts(THRESHOLDS["pareto_k"]).values())
+                lines.append(
+                    f"| {name} | {res.elpd:.1f} | {res.se:.1f} | {res.p_loo:.1f} | "
+                    + " | ".join(str(c) for c in counts)
+                    + " |"
+                )
+            lines.append("")
+        lines += ["## Parameters (worst entry per variable)", ""]
+        lines.append(
+            _table(self.by_variable(), {"r_hat_max": 3, "ess_bulk_min": 0, "ess_tail_min": 0})
+        )
+        scalars = self.parameters[self.parameters["position"] == ""]
+        if len(scalars):
+            lines += ["", "## Scalar parameters", ""]
+            cols = ["mean", "sd", "lo", "hi", "ess_bulk", "ess_tail", "r_hat"]
+            digits = {
+                "mean": 4,
+                "sd": 4,
+                "lo": 4,
+                "hi": 4,
+                "ess_bulk": 0,
+                "ess_tail": 0,
+                "r_hat": 3,
+            }
+            lines.append(_table(scalars[cols], digits))
+        return "\n".join(lines) + "\n"
+
+
+def _table(df: pd.DataFrame, digits: dict[str, int]) -> str:
+    """A Markdown table without the optional ``tabulate`` dependency."""
+    head = ["", *map(str, df.columns)]
+    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for label, row in df.astype(object).iterrows():
+        cells = [str(label)]
+        for col in df.columns:
+            value = row[col]
+            if col in digits and isinstance(value, (int, float, np.number)) and np.isfinite(value):
+                cells.append(f"{value:.{digits[col]}f}")
+            else:
+                cells.append(str(value))
+        rows.append("| " + " | ".join(cells) + " |")
+    return "\n".join(rows)
+
+
+def diagnose(obj: Any, var_names: list[str] | None = None) -> DiagnosticsReport:
+    """Run every check on an ArviZ object and collect plain-words warnings.
+
+    ``var_names`` restricts the convergence checks to those posterior variables (default:
+    all). LOO runs per observed site of the ``log_likelihood`` group, and jointly (whole
+    levels) when there are several sites of the same shape.
+    """
+    table = azc.summary(obj, var_names)
+    post = azc.group(obj, "posterior")
+    n_chains, n_draws = post.sizes["chain"], post.sizes["draw"]
+    has_stats = "sample_stats" in azc.groups(obj)
+    stats = azc.group(obj, "sample_stats") if has_stats else None
+    divergences = azc.divergences(obj) if stats is not None and "diverging" in stats else None
+    bfmi = azc.bfmi(obj)
+    loo = {}
+    if "log_likelihood" in azc.groups(obj):
+        sites = sorted(azc.group(obj, "log_likelihood").data_vars)
+        for site in sites:
+            loo[site] = azc.loo(obj, site)
+        if len(sites) > 1:
+            try:
+                joint = azc.loo(obj)
+                loo[joint.var_name] = joint
+            except ValueError:  # sites over different observations: no joint LOO
+                pass
+    report = DiagnosticsReport(table, n_chains, n_draws, divergences, bfmi, loo)
+    report.warnings = _warnings(report)
+    return report
+
+
+def _worst(bad: pd.DataFrame, column: str, largest: bool) -> str:
+    """Per variable: how many entries fail and the worst one, in words."""
+    parts = []
+    for name, rows in bad.groupby("variable", sort=False):
+        worst = rows[column].idxmax() if largest else rows[column].idxmin()
+        value = rows.loc[worst, column]
+        text = f"{value:.3f}" if column == "r_hat" else f"{value:.0f}"
+        if rows["position"].iloc[0] == "":
+            parts.append(f"{name} ({text})")
+        else:
+            parts.append(f"{name} ({len(rows)} entries, worst {worst}: {text})")
+    return "; ".join(parts)
+
+
+def _warnings(report: DiagnosticsReport) -> list[str]:
+    t, out = report.parameters, []
+    total = report.n_chains * report.n_draws
+    bad = t[t["r_hat"] > THRESHOLDS["r_hat"]]
+    if len(bad):
+        out.append(
+            f"R-hat is above {THRESHOLDS['r_hat']} for {_worst(bad, 'r_hat', True)}: the chains "
+            "disagree, so the sampler has not converged and the estimates cannot be trusted. "
+            "Try more warm-up (--warmup) and more draws; if it persists, reparameterise the "
+            "variable or tighten its prior."
+        )
+    if report.n_chains < 2:
+        out.append(
+            "Only one chain was run, so R-hat cannot show non-convergence. Run at least 4 "
+            "chains (--chains 4)."
+        )
+    for column, label, use in (
+        ("ess_bulk", "Bulk ESS", "posterior means and medians"),
+        ("ess_tail", "Tail ESS", "the interval ends (5 % and 95 % quantiles)"),
+    ):
+        bad = t[t[column] < THRESHOLDS[column]]
+        if len(bad):
+            out.append(
+                f"{label} is below {THRESHOLDS[column]:.0f} for {_worst(bad, column, False)} "
+                f"(of {total} draws): too few effectively independent draws for {use}. "
+                "Run more draws (--draws) or more chains; low ESS with many leapfrog steps "
+                "points to poor geometry: reparameterise (non-centred) or use a dense mass "
+                "matrix."
+            )
+    if report.divergences is not None and report.divergences.sum() > 0:
+        n = int(report.divergences.sum())
+        out.append(
+            f"{n} divergent transition{'s' if n > 1 else ''} ({n / total:.2%} of draws, per "
+            f"chain {report.divergences.tolist()}): the sampler met curvature it cannot "
+            "follow, so the posterior is biased where it diverged. Raise target_accept "
+            "(e.g. 0.95) for smaller steps; if divergences remain, reparameterise the "
+            "hierarchical scales (non-centred) or tighten their priors."
+        )
+    if report.bfmi is not None:
+        low = np.flatnonzero(report.bfmi < THRESHOLDS["bfmi"])
+        if low.size:
+            values = ", ".join(f"chain {c}: {report.bfmi[c]:.2f}" for c in low)
+            out.append(
+                f"E-BFMI is below {THRESHOLDS['bfmi']} ({values}): the momentum resampling "
+                "explores the energy distribution poorly, usually because of heavy tails or "
+                "a scale parameter that funnels. Reparameterise (non-centred, log scale) or "
+                "give the scale parameters tighter priors; longer warm-up can help."
+            )
+    for name, res in report.loo.items():
+        k = res.pareto_k
+        high = k[k > THRESHOLDS["pareto_k"]]
+        if len(high):
+            flagged = ", ".join(str(i) for i in high.sort_values(ascending=False).index[:10])
+            more = "" if len(high) <= 10 else f" and {len(high) - 10} more"
+            out.append(
+                f"PSIS-LOO for {name}: Pareto-k above {THRESHOLDS['pareto_k']} at "
+                f"{len(high)} of {len(k)} observations (levels {flagged}{more}): those levels "
+                "are so influential that leaving one out changes the posterior a lot, so "
+                "the LOO estimate is unreliable there. Check the flagged levels' telemetry "
+                "and features for errors or outliers; if they are right, the model misfits "
+                "them (consider a more robust likelihood or K-fold cross-validation)."
+            )
+    return out
