@@ -140,7 +140,7 @@ class BlastGame:
         self.passed = False
         self.done = False
         self.rng = np.random.default_rng(seed)
-        self._labels = None
+        self._labels = self._targets = self._taps = None
 
     def snapshot(self) -> GameSnapshot:
         """The game's state as a :class:`GameSnapshot` (a few µs: array copies)."""
@@ -173,7 +173,7 @@ class BlastGame:
             self.rng.bit_generator.state = s.rng_state
         else:
             self.rng = np.random.default_rng(seed)
-        self._labels = None
+        self._labels = self._targets = self._taps = None
 
     @property
     def goals_cleared(self) -> int:
@@ -210,7 +210,7 @@ class BlastGame:
         if self._labels is None:
             self._pairs = fx.touching_pairs(self.pos)
             self._labels = fx.touching_groups(self._pairs, self.kind, self.color)
-            self._taps = None
+            self._taps = self._targets = None
         return self._labels
 
     def tap_items(self) -> np.ndarray:
@@ -229,7 +229,9 @@ class BlastGame:
 
     def target_mask(self) -> np.ndarray:
         """Items a tap can act on ``(n,)``: bubbles in a group of >= 2, and boosters."""
-        return (self.group_labels() >= 0) | (self.kind >= fx.ROCKET)
+        if self._labels is None or self._targets is None:
+            self._targets = (self.group_labels() >= 0) | (self.kind >= fx.ROCKET)
+        return self._targets
 
     def action_mask(self) -> np.ndarray:
         """``(1024,)`` bool: taps whose nearest item is a target (a valid group or booster)."""
@@ -257,10 +259,11 @@ class BlastGame:
         return cells[order], hit[order]
 
     def _cell_of(self, points: np.ndarray) -> np.ndarray:
-        col = np.clip((points[:, 0] / self.width * GRID).astype(np.int64), 0, GRID - 1)
-        row = np.clip(
-            ((self.height - points[:, 1]) / self.height * GRID).astype(np.int64), 0, GRID - 1
-        )
+        # minimum/maximum: np.clip's Python overhead is most of its cost on 80 values.
+        col = (points[:, 0] / self.width * GRID).astype(np.int64)
+        row = ((self.height - points[:, 1]) / self.height * GRID).astype(np.int64)
+        col = np.minimum(np.maximum(col, 0), GRID - 1)
+        row = np.minimum(np.maximum(row, 0), GRID - 1)
         return row * GRID + col
 
     def resolve_tap(self, action: int) -> tuple[int, bool]:
@@ -329,8 +332,8 @@ class BlastGame:
             info["booster_made"] = fx.KIND_NAMES[made]
         self._respawn(np.flatnonzero(remove))
         self.pos = self.pile.settle(self.pos, FIDELITIES[self.fidelity])
-        self._labels = None
         info["settle_steps"] = self.pile.steps_taken
+        self._labels = None
         info["reshuffles"] = self._reshuffle_until_playable()
         self.moves_used += 1
         cleared = self.goals_cleared - before

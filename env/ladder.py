@@ -6,13 +6,14 @@ ladder is a prefix of a longer one. With ``t = (i - 1) / 167`` the difficulty tr
 - colours: 3 (levels 1-8), 4 (to 40), 5 (to 110), then 6;
 - goals: one colour goal, a second from level 25; crates (hit points rising from 1 to 3)
   from level 6, more likely and more numerous with ``t``; balloons from level 15;
-- colour-goal counts ``round(U(0.8, 1.2) * (18 + 42 t) / sqrt(k))`` for k colour goals;
+- colour-goal counts ``round(U(0.8, 1.2) * (24 + 40 t) / sqrt(k))`` for k colour goals;
 - the move limit is *calibrated*: the goal-greedy policy plays the level
-  ``CALIBRATION_RUNS`` times with a generous budget, and the limit is the
-  ``target_pass(i)``-quantile of the moves it needed, so the greedy player passes about
-  ``target_pass(i) = 0.97 - 0.45 t`` of the time. Every ``SPIKE_EVERY``-th level is a
-  *spike* (one more colour and target pass 0.30 lower), and the level after it a relief
-  (target pass 0.08 higher), as in real games.
+  ``CALIBRATION_RUNS`` times with a generous budget, and the limit is the median of the
+  moves it needed times ``0.75 + 0.55 p`` (at least ``MIN_MOVES``), with the target pass
+  rate ``p = target_pass(i) = 0.97 - 0.45 t``: the greedy player passes about half the time
+  at its median, more often on easy levels, less often on spikes.
+- every ``SPIKE_EVERY``-th level is a *spike* (one more colour and target pass 0.30 lower),
+  and the level after it a relief (target pass 0.08 higher), as in real games.
 
 The committed ladder is ``generate_ladder(LADDER_SEED)`` in ``env/levels/level_NNN.json``
 (written by ``sbi-churn ladder generate``).
@@ -46,6 +47,7 @@ LADDER_SEED = 20211018
 SPIKE_EVERY = 12
 CALIBRATION_RUNS = 6
 CALIBRATION_BUDGET = 150
+MIN_MOVES = 8
 
 
 def is_spike(i: int) -> bool:
@@ -81,7 +83,7 @@ def level_draft(seed: int, i: int) -> Level:
         n_colors, 2 if i >= 25 and rng.random() < 0.5 + 0.4 * t else 1, replace=False
     )
     for c in goal_colors:
-        count = round(rng.uniform(0.8, 1.2) * (18 + 42 * t) / np.sqrt(len(goal_colors)))
+        count = round(rng.uniform(0.8, 1.2) * (24 + 40 * t) / np.sqrt(len(goal_colors)))
         goals.append(Goal("color", int(count), colors[int(c)]))
     lower = rows // 2  # obstacles start in the lower half, so they are reached after a while
     if i >= 6 and rng.random() < 0.35 + 0.6 * t:
@@ -129,8 +131,10 @@ def calibrate(draft: Level, i: int, runs: int = CALIBRATION_RUNS) -> Level:
         while not game.done:
             game.step(goal_greedy_policy(game, rng))
         needed.append(game.moves_used if game.passed else CALIBRATION_BUDGET + 1)
-    limit = int(np.ceil(np.quantile(needed, target_pass(i), method="linear")))
-    return replace(draft, move_limit=max(5, min(limit, CALIBRATION_BUDGET)))
+    # The median is robust to the odd run that never passes; the greedy player passes about
+    # half the time at its median, more with the larger scale an easier target gives.
+    limit = int(np.ceil(np.median(needed) * (0.75 + 0.55 * target_pass(i))))
+    return replace(draft, move_limit=max(MIN_MOVES, min(limit, CALIBRATION_BUDGET)))
 
 
 def generate_ladder(seed: int = LADDER_SEED, n: int = N_LEVELS, progress=None) -> list[Level]:

@@ -50,10 +50,11 @@ class SettleSettings:
     max_steps: int
 
 
-#: "full": the game as people see it. "planning": for tree search only, about a quarter of the
+#: "full": the game as people see it. "planning": for tree search only, about a third of the
 #: steps: a coarser solver, a looser rest test and a hard cap of 8 steps. Bodies still falling
 #: at the cap stop where they are (every move starts from rest), so a planner's board may hang
 #: a little looser than the real one; benchmarks/bench_env.py measures how often the two agree.
+#: (A kinematic drop without physics was tried: without rolling, piles grow into loose towers.)
 FIDELITIES: dict[str, SettleSettings] = {
     "full": SettleSettings(dt=1 / 30, iterations=5, rest_speed=15.0, min_steps=2, max_steps=90),
     "planning": SettleSettings(dt=1 / 30, iterations=3, rest_speed=40.0, min_steps=2, max_steps=8),
