@@ -95,23 +95,23 @@ def planning_moves(levels, moves_per_level: int):
     return moves, seconds, steps
 
 
-def snapshot_restore_us(level, reps: int = 2000) -> tuple[float, float, float]:
+def snapshot_restore_us(level, reps: int = 400, repeats: int = 7) -> tuple[float, float, float]:
+    """Best-of-``repeats`` mean microseconds of snapshot, restore, restore with a reseed (the
+    best of several repeats filters out the time slices a loaded machine takes away)."""
     game = BlastGame(level, seed=0, move_budget=100)
     rng = np.random.default_rng(0)
     for _ in range(5):
         game.step(random_policy(game, rng))
     snap = game.snapshot()
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        game.snapshot()
-    t1 = time.perf_counter()
-    for _ in range(reps):
-        game.restore(snap)
-    t2 = time.perf_counter()
-    for k in range(reps):
-        game.restore(snap, seed=k)
-    t3 = time.perf_counter()
-    return (t1 - t0) / reps * 1e6, (t2 - t1) / reps * 1e6, (t3 - t2) / reps * 1e6
+    calls = (game.snapshot, lambda: game.restore(snap), lambda: game.restore(snap, seed=11))
+    best = [np.inf] * 3
+    for _ in range(repeats):
+        for k, call in enumerate(calls):
+            t0 = time.perf_counter()
+            for _ in range(reps):
+                call()
+            best[k] = min(best[k], (time.perf_counter() - t0) / reps * 1e6)
+    return best[0], best[1], best[2]
 
 
 def planning_agreement(levels, trials_per_level: int) -> tuple[float, float, int]:
@@ -148,15 +148,17 @@ def main() -> None:
     parser.add_argument("--moves", type=int, default=600, help="moves per fidelity, in all")
     parser.add_argument("--levels", default="1,24,48,72,96,120,144,168")
     parser.add_argument("--agreement-trials", type=int, default=120)
+    parser.add_argument("--pin", action="store_true", help="pin the process to one CPU core")
     args = parser.parse_args()
-    _pin_one_core()
+    if args.pin:  # the game is single-threaded either way; pinning hurts on a busy machine
+        _pin_one_core()
     numbers = [int(x) for x in args.levels.split(",")]
     all_levels = ladder()
     levels = [all_levels[i - 1] for i in numbers]
     per_level = max(1, args.moves // len(levels))
     for level in levels:  # warm the starting-board cache and imports
         BlastGame(level, seed=0)
-    print(f"levels {numbers}, {per_level} random-policy moves per level, one core")
+    print(f"levels {numbers}, {per_level} random-policy moves per level, one thread")
     print(f"{'':38s}{'moves/s':>10s}{'steps/move':>12s}{'physics-bound/s':>17s}{'fraction':>10s}")
     rows = [
         ("full fidelity, env.step + rgb obs + mask", *env_moves(levels, per_level, "rgb"), "full"),

@@ -241,22 +241,37 @@ class BlastGame:
         """One canonical tap per distinct group or booster, ascending ``int64``.
 
         The tap is the cell holding the centre of the target's lowest-index item whose cell
-        maps back to that target (so every legal action is also ``action_mask()``-true)."""
+        maps back to that target, so the tap is also ``action_mask()``-true. A target with no
+        such cell (all of it above the top of the playfield, in a loose pile) gets a cell of
+        its own that snaps to it, if one exists; so there is a legal action whenever there
+        is a target."""
         return self.legal_targets()[0]
 
     def legal_targets(self) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`legal_actions` and, for each, the item ``(m,)`` its tap acts on."""
         labels = self.group_labels()
-        target = np.flatnonzero(self.target_mask())
+        targets = self.target_mask()
+        target = np.flatnonzero(targets)
         key = np.where(labels[target] >= 0, labels[target], target)  # group label or booster id
         cells = self._cell_of(self.pos[target])
         hit = self._nearest(self._tap_points_x2[cells])
         hit_key = np.where(labels[hit] >= 0, labels[hit], hit)
         ok = hit_key == key
-        _, first = np.unique(key[ok], return_index=True)
-        cells, hit = cells[ok][first], hit[ok][first]
-        order = np.argsort(cells)
-        return cells[order], hit[order]
+        keys, first = np.unique(key[ok], return_index=True)
+        cells_ok, hit_ok = cells[ok][first], hit[ok][first]
+        missing = ~np.isin(key, keys) & ~targets[hit]
+        if missing.any():  # taps that miss every target snap to the nearest target
+            snapped = np.array([self.resolve_tap(int(c))[0] for c in cells[missing]])
+            snap_key = np.where(labels[snapped] >= 0, labels[snapped], snapped)
+            mine = snap_key == key[missing]
+            _, extra = np.unique(key[missing][mine], return_index=True)
+            cells_ok = np.concatenate([cells_ok, cells[missing][mine][extra]])
+            hit_ok = np.concatenate([hit_ok, snapped[mine][extra]])
+        if len(cells_ok) == 0 and len(target):  # every target's own cell hits another one
+            cell = int(cells[0])
+            cells_ok, hit_ok = np.array([cell]), np.array([self.resolve_tap(cell)[0]])
+        order = np.argsort(cells_ok)
+        return cells_ok[order], hit_ok[order]
 
     def _cell_of(self, points: np.ndarray) -> np.ndarray:
         # minimum/maximum: np.clip's Python overhead is most of its cost on 80 values.

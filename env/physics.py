@@ -50,14 +50,15 @@ class SettleSettings:
     max_steps: int
 
 
-#: "full": the game as people see it. "planning": for tree search only, about a third of the
-#: steps: a coarser solver, a looser rest test and a hard cap of 8 steps. Bodies still falling
-#: at the cap stop where they are (every move starts from rest), so a planner's board may hang
-#: a little looser than the real one; benchmarks/bench_env.py measures how often the two agree.
-#: (A kinematic drop without physics was tried: without rolling, piles grow into loose towers.)
+#: "full": the game as people see it. "planning": for tree search only, under a third of the
+#: steps: a coarser solver (2 iterations), a looser rest test and a hard cap of 6 steps.
+#: Bodies still falling at the cap stop where they are (every move starts from rest), so a
+#: planner's board may hang a little looser than the real one; benchmarks/bench_env.py
+#: measures how often the two agree. (A kinematic drop without physics was tried: without
+#: rolling, piles grow into loose towers.)
 FIDELITIES: dict[str, SettleSettings] = {
     "full": SettleSettings(dt=1 / 30, iterations=5, rest_speed=15.0, min_steps=2, max_steps=90),
-    "planning": SettleSettings(dt=1 / 30, iterations=3, rest_speed=40.0, min_steps=2, max_steps=8),
+    "planning": SettleSettings(dt=1 / 30, iterations=2, rest_speed=60.0, min_steps=2, max_steps=6),
 }
 INITIAL = SettleSettings(dt=1 / 30, iterations=8, rest_speed=5.0, min_steps=5, max_steps=300)
 
