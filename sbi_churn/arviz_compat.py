@@ -46,6 +46,7 @@ __all__ = [
     "LooResult",
     "bfmi",
     "divergences",
+    "entry_labels",
     "from_draws",
     "group",
     "groups",
@@ -290,7 +291,7 @@ def summary(obj: Any, var_names: Sequence[str] | None = None, prob: float = 0.9)
         flat = da.stack(_entry=[d for d in da.dims if d not in SAMPLE_DIMS]) if da.ndim > 2 else da
         values = np.asarray(flat.transpose(*SAMPLE_DIMS, ...).values, dtype=float)
         values = values.reshape(values.shape[0] * values.shape[1], -1)
-        labels = _labels(da)
+        labels = entry_labels(da)
         diag = {
             k: np.atleast_1d(np.asarray(v[name].values, dtype=float)).ravel()
             for k, v in stats.items()
@@ -315,7 +316,7 @@ def summary(obj: Any, var_names: Sequence[str] | None = None, prob: float = 0.9)
     return table[[*columns, "variable", "position"]]
 
 
-def _labels(da: xr.DataArray) -> list[tuple[str, str]]:
+def entry_labels(da: xr.DataArray) -> list[tuple[str, str]]:
     """ArviZ-style labels ``name[c1, c2]`` in C order of the event dims."""
     event = [d for d in da.dims if d not in SAMPLE_DIMS]
     if not event:
@@ -392,7 +393,7 @@ def loo(obj: Any, var_name: str | None = None) -> LooResult:
     event = [d for d in summed.dims if d not in SAMPLE_DIMS]
     if isinstance(k, xr.DataArray) and event:
         k = k.transpose(*event)
-    labels = [position for _, position in _labels(summed)]
+    labels = [position for _, position in entry_labels(summed)]
     pareto_k = pd.Series(np.asarray(k, dtype=float).ravel(), index=labels, name="pareto_k")
     return LooResult(
         joint, elpd, float(res.se), p_loo, pareto_k, float(res.good_k), int(res.n_samples)
