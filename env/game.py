@@ -259,9 +259,13 @@ class BlastGame:
         ok = hit_key == key
         keys, first = np.unique(key[ok], return_index=True)
         cells_ok, hit_ok = cells[ok][first], hit[ok][first]
-        missing = ~np.isin(key, keys) & ~targets[hit]
+        missing = ~ok & ~targets[hit]
+        if missing.any():
+            missing &= ~np.isin(key, keys)
         if missing.any():  # taps that miss every target snap to the nearest target
-            snapped = np.array([self.resolve_tap(int(c))[0] for c in cells[missing]])
+            d = self._tap_points_x2[cells[missing]] @ self.pos[target].T
+            d += (self.pos[target] ** 2).sum(1)
+            snapped = target[d.argmin(axis=1)]
             snap_key = np.where(labels[snapped] >= 0, labels[snapped], snapped)
             mine = snap_key == key[missing]
             _, extra = np.unique(key[missing][mine], return_index=True)

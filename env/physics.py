@@ -40,7 +40,8 @@ class SettleSettings:
     """How a move's physics is run until the pile is at rest.
 
     ``dt`` (s) per step, ``iterations`` of the contact solver, stop once every speed is below
-    ``rest_speed`` (px/s) after at least ``min_steps``, never more than ``max_steps``.
+    ``rest_speed`` (px/s) after at least ``min_steps``, never more than ``max_steps``
+    (``rest_speed = 0``: no rest test, always ``max_steps``).
     """
 
     dt: float
@@ -51,16 +52,31 @@ class SettleSettings:
 
 
 #: "full": the game as people see it. "planning": for tree search only, under a third of the
-#: steps: a coarser solver (2 iterations), a looser rest test and a hard cap of 6 steps.
+#: steps: a coarser solver (2 iterations) and exactly 6 steps, no rest test.
 #: Bodies still falling at the cap stop where they are (every move starts from rest), so a
 #: planner's board may hang a little looser than the real one; benchmarks/bench_env.py
 #: measures how often the two agree. (A kinematic drop without physics was tried: without
 #: rolling, piles grow into loose towers.)
 FIDELITIES: dict[str, SettleSettings] = {
     "full": SettleSettings(dt=1 / 30, iterations=5, rest_speed=15.0, min_steps=2, max_steps=90),
-    "planning": SettleSettings(dt=1 / 30, iterations=2, rest_speed=60.0, min_steps=2, max_steps=6),
+    "planning": SettleSettings(dt=1 / 30, iterations=2, rest_speed=0.0, min_steps=6, max_steps=6),
 }
 INITIAL = SettleSettings(dt=1 / 30, iterations=8, rest_speed=5.0, min_steps=5, max_steps=300)
+
+
+def _direct_step(space: pymunk.Space):
+    """``dt -> None`` stepping ``space`` by Chipmunk's own cpSpaceStep, skipping pymunk's
+    Python bookkeeping (~9 µs a step) for adds and removes during a step, which this pool
+    never does. Falls back to ``Space.step`` if pymunk's internals are not as expected."""
+    try:
+        from pymunk._chipmunk import lib
+
+        raw, cp_step = space._space, lib.cpSpaceStep
+    except (ImportError, AttributeError):  # pragma: no cover - another pymunk layout
+        return space.step
+    if getattr(space, "threaded", False):  # pragma: no cover - we never thread
+        return space.step
+    return lambda dt: cp_step(raw, dt)
 
 
 class Pile:
@@ -108,6 +124,8 @@ class Pile:
         # Far-away, pairwise separated parking spots for the contact purge.
         self._far = np.stack([np.arange(n) * 4 * RADIUS + RADIUS, np.full(n, -1e5)], axis=1)
         self.steps_taken = 0  # physics steps of the last settle (benchmarks read it)
+        space.step(1 / 30)  # flushes pymunk's checks of newly added bodies
+        self._step = _direct_step(space)
 
     def read_positions(self) -> np.ndarray:
         """Positions of all bodies, ``(n, 2)`` float64, a fresh array."""
@@ -126,20 +144,20 @@ class Pile:
         """Empty the contact cache, then place every body at ``positions`` at rest."""
         self._put(self._far)
         for _ in range(PURGE_STEPS):
-            self.space.step(dt)
+            self._step(dt)
         self._put(positions)
 
     def settle(self, positions: np.ndarray, settings: SettleSettings) -> np.ndarray:
         """Start from ``positions`` at rest and step until at rest; return the new positions."""
         self.set_canonical(positions, settings.dt)
-        space = self.space
+        space, step = self.space, self._step
         space.iterations = settings.iterations
         limit = settings.rest_speed
         steps = 0
         while steps < settings.max_steps:
-            space.step(settings.dt)
+            step(settings.dt)
             steps += 1
-            if steps >= settings.min_steps:
+            if steps >= settings.min_steps and limit > 0:
                 self._vel.clear()
                 pb.get_space_bodies(space, _F.VELOCITY, self._vel)
                 v = np.frombuffer(self._vel.float_buf(), dtype=np.float64)
@@ -156,4 +174,4 @@ class Pile:
     def step_only(self, steps: int, dt: float = 1 / 30) -> None:
         """Run ``steps`` physics steps with no rest test (the benchmark's pure-physics bound)."""
         for _ in range(steps):
-            self.space.step(dt)
+            self._step(dt)
