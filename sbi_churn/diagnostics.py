@@ -176,18 +176,24 @@ def diagnose(obj: Any, var_names: list[str] | None = None) -> DiagnosticsReport:
     return report
 
 
-def _worst(bad: pd.DataFrame, column: str, largest: bool) -> str:
-    """Per variable: how many entries fail and the worst one, in words."""
+def _worst(bad: pd.DataFrame, column: str, largest: bool, show: int = 6) -> str:
+    """Per variable, worst first: how many entries fail and the worst one, in words."""
     parts = []
     for name, rows in bad.groupby("variable", sort=False):
         worst = rows[column].idxmax() if largest else rows[column].idxmin()
         value = rows.loc[worst, column]
         text = f"{value:.3f}" if column == "r_hat" else f"{value:.0f}"
         if rows["position"].iloc[0] == "":
-            parts.append(f"{name} ({text})")
+            parts.append((value, f"{name} ({text})"))
         else:
-            parts.append(f"{name} ({len(rows)} entries, worst {worst}: {text})")
-    return "; ".join(parts)
+            n = len(rows)
+            entries = f"{n} entr{'y' if n == 1 else 'ies'}"
+            parts.append((value, f"{name} ({entries}, worst {worst}: {text})"))
+    parts.sort(key=lambda p: p[0], reverse=largest)
+    words = "; ".join(text for _, text in parts[:show])
+    if len(parts) > show:
+        words += f"; and {len(parts) - show} more variables"
+    return words
 
 
 def _warnings(report: DiagnosticsReport) -> list[str]:

@@ -54,7 +54,7 @@ def test_chains_that_disagree_give_an_r_hat_warning_naming_the_entry():
     eps[0, :, 2] += 1.5  # chain 0 sits elsewhere for level 3
     report = diagnose(_posterior(posterior__eps=eps))
     (message,) = [w for w in report.warnings if w.startswith("R-hat")]
-    assert "eps (1 entries, worst eps[3]" in message
+    assert "eps (1 entry, worst eps[3]" in message
     assert "warm-up" in message and "not converged" in message
 
 
