@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -227,3 +229,33 @@ def test_from_draws_splits_flat_draws_when_told_the_chains():
     np.testing.assert_array_equal(
         azc.group(obj, "posterior")["mu"].values, np.arange(12.0).reshape(3, 4)
     )
+
+
+# Files written by each stack (regenerate: python tests/test_arviz_compat.py on each stack).
+REFERENCE = Path(__file__).parent / "data" / "arviz_compat"
+
+
+def _reference_object():
+    rng = np.random.default_rng(11)
+    return azc.from_draws(
+        {"mu": rng.standard_normal((2, 20)), "eps": rng.standard_normal((2, 20, 3))},
+        sample_stats={"diverging": rng.random((2, 20)) < 0.1, "energy": rng.random((2, 20))},
+        log_likelihood={"y_obs": -rng.random((2, 20, 3))},
+        observed={"y_obs": np.array([0.1, 0.2, 0.3])},
+        coords={"level": [1, 2, 3]},
+        dims={"eps": ["level"], "y_obs": ["level"]},
+    )
+
+
+@pytest.mark.parametrize("writer", ["arviz0", "arviz1"])
+def test_files_written_by_either_stack_load_on_this_one(writer):
+    back = azc.load(REFERENCE / f"posterior_{writer}.nc")
+    assert isinstance(back, az_type())
+    expected = _reference_object()
+    assert set(azc.groups(back)) == set(azc.groups(expected))
+    for name in azc.groups(expected):
+        xr.testing.assert_equal(azc.group(back, name), azc.group(expected, name))
+
+
+if __name__ == "__main__":
+    azc.save(_reference_object(), REFERENCE / f"posterior_arviz{min(azc.ARVIZ_MAJOR, 1)}.nc")
