@@ -79,6 +79,41 @@ def _direct_step(space: pymunk.Space):
     return lambda dt: cp_step(raw, dt)
 
 
+class _VelocityReader:
+    """``() -> (2 * n_records,) float64`` velocities of all bodies, through one reused cffi
+    struct and numpy view (pymunk.batch builds both anew on every call, ~15 µs; this ~3 µs).
+    Falls back to ``pymunk.batch.get_space_bodies`` if pymunk's internals differ."""
+
+    def __init__(self, space: pymunk.Space) -> None:
+        self.space = space
+        self.buf = pb.Buffer()
+        pb.get_space_bodies(space, _F.VELOCITY, self.buf)  # sizes the array once
+        try:
+            from pymunk._chipmunk import ffi, lib
+
+            self._data = ffi.new("pmBatchedData *")
+            self._data.fields = _F.VELOCITY.value
+            self._data.floatArray = self.buf._float_arr
+            self._data.intArray = self.buf._int_arr
+            self._each, self._raw = lib.cpSpaceEachBody, space._space
+            self._iter = ffi.addressof(lib, "pmSpaceBodyGetIteratorFuncBatched")
+            self._arr = self.buf._float_arr
+            n = self._arr.num
+            self._view = np.frombuffer(ffi.buffer(self._arr.arr, 8 * n), dtype=np.float64)
+            self.fast = True
+        except (ImportError, AttributeError):  # pragma: no cover - another pymunk layout
+            self.fast = False
+
+    def __call__(self) -> np.ndarray:
+        if self.fast:
+            self._arr.num = 0
+            self._each(self._raw, self._iter, self._data)
+            return self._view
+        self.buf.clear()  # pragma: no cover
+        pb.get_space_bodies(self.space, _F.VELOCITY, self.buf)  # pragma: no cover
+        return np.frombuffer(self.buf.float_buf(), dtype=np.float64)  # pragma: no cover
+
+
 class Pile:
     """``n`` circle bodies of radius :data:`RADIUS` in a box ``width`` px wide.
 
@@ -115,7 +150,6 @@ class Pile:
             space.add(body, shape)
         self.space = space
         self._read = pb.Buffer()
-        self._vel = pb.Buffer()
         self._write = pb.Buffer()
         # Batch records come in native order: the dynamic bodies as added, then the static body
         # (it has shapes). One extra record keeps the static body where it is (origin, at rest).
@@ -126,6 +160,7 @@ class Pile:
         self.steps_taken = 0  # physics steps of the last settle (benchmarks read it)
         space.step(1 / 30)  # flushes pymunk's checks of newly added bodies
         self._step = _direct_step(space)
+        self._velocities = _VelocityReader(space)
 
     def read_positions(self) -> np.ndarray:
         """Positions of all bodies, ``(n, 2)`` float64, a fresh array."""
@@ -158,10 +193,8 @@ class Pile:
             step(settings.dt)
             steps += 1
             if steps >= settings.min_steps and limit > 0:
-                self._vel.clear()
-                pb.get_space_bodies(space, _F.VELOCITY, self._vel)
-                v = np.frombuffer(self._vel.float_buf(), dtype=np.float64)
-                if np.abs(v).max() < limit:
+                v = self._velocities()
+                if v.max() < limit and v.min() > -limit:
                     break
         self.steps_taken = steps
         pos = self.read_positions()

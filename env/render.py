@@ -69,19 +69,63 @@ def _paint(flat, width, centre, stamp, rgb, shaded: bool):
         flat[idx] = rgb[:, None, :]
 
 
+@lru_cache(maxsize=64)
+def _color_tables(colors: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Body and inner-mark colour look-up tables ``(6 kinds, 7 colours + none, 3)`` uint8,
+    indexed by ``[kind, color + 1]``."""
+    palette = np.zeros((7, 3), dtype=np.uint8)
+    palette[1 : len(colors) + 1] = [PALETTE[c] for c in colors]
+    body = np.tile(palette, (6, 1, 1))
+    for k, booster_rgb in BOOSTER_RGB.items():
+        body[k] = booster_rgb
+    inner = np.tile(palette, (6, 1, 1))
+    inner[fx.BALLOON] = 255
+    return body, inner
+
+
 def _item_colors(game) -> tuple[np.ndarray, np.ndarray]:
     """Body and inner-mark colours ``(n, 3)`` uint8 of every item."""
-    kind = game.kind
-    palette = np.array([PALETTE[c] for c in game.level.colors], dtype=np.uint8)
-    own = palette[np.clip(game.color, 0, len(palette) - 1)]
-    body = own.copy()
-    for k, booster_rgb in BOOSTER_RGB.items():
-        body[kind == k] = booster_rgb
-    crate = kind == fx.CRATE
-    body[crate] = CRATE_RGB[np.clip(game.hp[crate], 1, 3) - 1]
-    inner = own.copy()
-    inner[kind == fx.BALLOON] = 255
-    return body, inner
+    body_lut, inner_lut = _color_tables(game.level.colors)
+    code = (game.kind, game.color + 1)
+    body = body_lut[code]
+    crate = game.kind == fx.CRATE
+    if crate.any():
+        body[crate] = CRATE_RGB[np.clip(game.hp[crate], 1, 3) - 1]
+    return body, inner_lut[code]
+
+
+@lru_cache(maxsize=64)
+def _code_tables(colors: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For the small frame: body and inner colour *codes* ``(6 kinds, 8, )`` uint8 indexed by
+    ``[kind, color + 1]`` (crates add their hit points), and the code -> RGB table ``(15, 3)``.
+
+    Codes: 0 background, 1 playfield, 2-7 the level's colours, 8 rocket, 9 bomb, 10 colour
+    bomb, 11-13 crates with 1-3 hit points, 14 a balloon's white centre."""
+    rgb = np.zeros((15, 3), dtype=np.uint8)
+    rgb[0], rgb[1] = BACKGROUND, FIELD
+    rgb[2 : 2 + len(colors)] = [PALETTE[c] for c in colors]
+    rgb[8], rgb[9], rgb[10] = (BOOSTER_RGB[k] for k in (fx.ROCKET, fx.BOMB, fx.COLOR_BOMB))
+    rgb[11:14] = CRATE_RGB
+    rgb[14] = 255
+    own = np.concatenate([[1], 2 + np.arange(7)]).astype(np.uint8)  # colour c -> code 2 + c
+    body = np.tile(own, (6, 1))
+    body[fx.ROCKET], body[fx.BOMB], body[fx.COLOR_BOMB], body[fx.CRATE] = 8, 9, 10, 10
+    inner = np.tile(own, (6, 1))
+    inner[fx.BALLOON] = 14
+    return body, inner, rgb
+
+
+@lru_cache(maxsize=256)
+def _backdrop(width: float, height: float, size: int, pad: int) -> np.ndarray:
+    """The empty padded frame: background with the playfield rectangle (read-only)."""
+    full = size + 2 * pad
+    scale = size / max(width, height)
+    ox, oy = pad + (size - width * scale) / 2, pad + (size - height * scale) / 2
+    img = np.empty((full, full, 3), dtype=np.uint8)
+    img[:] = BACKGROUND
+    img[round(oy) : round(oy + height * scale), round(ox) : round(ox + width * scale)] = FIELD
+    img.setflags(write=False)
+    return img
 
 
 def frame(game, size: int = 84) -> np.ndarray:
@@ -96,18 +140,16 @@ def frame(game, size: int = 84) -> np.ndarray:
     pad = 2 * int(np.ceil(RADIUS * scale)) + 2  # stamps never fall off the padded image
     full = size + 2 * pad
     ox, oy = pad + (size - W * scale) / 2, pad + (size - H * scale) / 2
-    img = np.empty((full, full, 3), dtype=np.uint8)
-    img[:] = BACKGROUND
-    y0, y1 = round(oy), round(oy + H * scale)
-    x0, x1 = round(ox), round(ox + W * scale)
-    img[y0:y1, x0:x1] = FIELD
+    img = _backdrop(W, H, size, pad).copy()  # a cached copy: filling costs ~50x more
     pos, kind = game.pos, game.kind
     visible = pos[:, 1] < H + 0.5 * RADIUS
     cx = np.floor(ox + pos[:, 0] * scale).astype(np.int64)
     cy = np.floor(oy + (H - pos[:, 1]) * scale).astype(np.int64)
     centre = cy * full + cx
-    body, inner = _item_colors(game)
     shaded = size > 84
+    if not shaded:
+        return _small_frame(game, size, pad, full, centre, visible, st)
+    body, inner = _item_colors(game)
     flat = img.reshape(-1, 3)
     crate = kind == fx.CRATE
     m = visible & ~crate
@@ -117,6 +159,41 @@ def frame(game, size: int = 84) -> np.ndarray:
     m = visible & ((kind == fx.BALLOON) | (kind == fx.ROCKET) | (kind == fx.COLOR_BOMB))
     _paint(flat, full, centre[m], st["inner"], inner[m], False)
     return np.ascontiguousarray(img[pad : pad + size, pad : pad + size])
+
+
+def _small_frame(game, size, pad, full, centre, visible, st) -> np.ndarray:
+    """An unshaded frame painted as colour codes (one byte a pixel, a scalar fancy assignment
+    per shape, ~3x faster than RGB triples), then turned to RGB by one table look-up."""
+    body_lut, inner_lut, rgb = _code_tables(game.level.colors)
+    kind = game.kind
+    code = (kind, game.color + 1)
+    body = body_lut[code]
+    crate = kind == fx.CRATE
+    body[crate] = 10 + np.clip(game.hp[crate], 1, 3)
+    label = _backdrop_codes(game.width, game.height, size, pad).copy()
+    flat = label.reshape(-1)
+    for mask, stamp, codes in (
+        (visible & ~crate, st["disc"], body),
+        (visible & crate, st["square"], body),
+        (
+            visible & ((kind == fx.BALLOON) | (kind == fx.ROCKET) | (kind == fx.COLOR_BOMB)),
+            st["inner"],
+            inner_lut[code],
+        ),
+    ):
+        dy, dx, _ = stamp
+        flat[centre[mask][:, None] + (dy * full + dx)[None, :]] = codes[mask][:, None]
+    crop = np.ascontiguousarray(label[pad : pad + size, pad : pad + size]).reshape(-1)
+    return rgb.take(crop, axis=0).reshape(size, size, 3)  # take: 4x faster than rgb[crop]
+
+
+@lru_cache(maxsize=256)
+def _backdrop_codes(width: float, height: float, size: int, pad: int) -> np.ndarray:
+    """:func:`_backdrop` as colour codes (0 background, 1 playfield), read-only."""
+    img = _backdrop(width, height, size, pad)
+    codes = (img[..., 0] == FIELD[0]).astype(np.uint8)
+    codes.setflags(write=False)
+    return codes
 
 
 def compact_grid(game) -> np.ndarray:

@@ -39,6 +39,20 @@ def test_frames_and_the_compact_grid_show_every_visible_item():
     assert v.shape == (12,) and v[0] == 1.0 and v[10] == 0.0
 
 
+def test_the_small_frame_paints_each_bubble_in_its_colour_at_its_centre():
+    from sbi_churn.env.levels import PALETTE
+
+    game = BlastGame(ladder(100)[99], seed=0)
+    img = frame(game)
+    scale = 84 / max(game.width, game.height)
+    ox, oy = (84 - game.width * scale) / 2, (84 - game.height * scale) / 2
+    bubbles = np.flatnonzero((game.kind == fx.BUBBLE) & (game.pos[:, 1] < game.height - 20))
+    cx = np.floor(ox + game.pos[bubbles, 0] * scale).astype(int)
+    cy = np.floor(oy + (game.height - game.pos[bubbles, 1]) * scale).astype(int)
+    expected = np.array([PALETTE[game.level.colors[c]] for c in game.color[bubbles]])
+    assert (img[cy, cx] == expected).all(axis=1).mean() > 0.95  # overlaps may cover a few
+
+
 @pytest.mark.parametrize("name", sorted(POLICIES))
 def test_each_reference_policy_returns_a_legal_tap(name):
     game = BlastGame(ladder(20)[19], seed=0, move_budget=6)
