@@ -2,6 +2,7 @@
 
     sbi-churn benchmark curves --out DIR     human-like play on a grid of skills, per level
     sbi-churn benchmark cohort --out DIR     the cohort through the ladder -> the Human table
+    sbi-churn benchmark card --out DIR       the data card, from the files themselves
 
 Every step reads and writes the same folder (by default the bundled
 ``sbi_churn/data/benchmark``); the data card there gives the commands and settings used.
@@ -136,6 +137,22 @@ def cohort(out_dir: str, players: int | None, seed: int) -> None:
         f"{human['churn_rate'].min():.4f}-{human['churn_rate'].max():.4f}; "
         f"{human['players'].iat[-1]} of {config.n_players} players reach level {len(human)}."
     )
+
+
+@benchmark.command()
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False),
+    default=str(DEFAULT_DIR),
+    show_default=True,
+    help="Benchmark folder.",
+)
+def card(out_dir: str) -> None:
+    """Write the data card (README.md) and its pass-versus-churn figure from the files."""
+    from ..benchmark.card import write_data_card
+
+    click.echo(f"{write_data_card(out_dir)}: data card written.")
 
 
 def _write_curves(curves, path: Path) -> None:

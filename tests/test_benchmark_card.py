@@ -1,0 +1,44 @@
+"""The benchmark's data card is written from the files, and the CLI steps chain."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+from click.testing import CliRunner
+
+from sbi_churn.benchmark.cohort import SkillCurves
+from sbi_churn.cli import main
+from sbi_churn.cli.benchmark import _read_curves, _write_curves
+
+
+def test_cohort_and_card_from_committed_style_curves(tmp_path):
+    grid = np.linspace(-3, 3, 5)
+    difficulty = np.linspace(-1, 1, 8)
+    p = 0.02 + 0.96 / (1 + np.exp(-(grid[None] - difficulty[:, None])))
+    curves = SkillCurves(grid, p, 0.4 * p)
+    _write_curves(curves, tmp_path / "skill_curves.csv")
+    back = _read_curves(tmp_path / "skill_curves.csv")
+    np.testing.assert_array_equal(back.pass_probability, curves.pass_probability)
+    (tmp_path / "skill_curves_settings.json").write_text(json.dumps({"episodes": 3}))
+
+    runner = CliRunner()
+    args = ["benchmark", "cohort", "--out", str(tmp_path), "--players", "800"]
+    result = runner.invoke(main, args)
+    assert result.exit_code == 0, result.output
+    human = pd.read_csv(tmp_path / "human.csv")
+    assert len(human) == 8 and human["players"].iat[0] == 800
+
+    result = runner.invoke(main, ["benchmark", "card", "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    card = (tmp_path / "README.md").read_text()
+    assert "virtual-human benchmark, not human data" in card
+    assert f"{human['pass_rate'].min():.3f}" in card
+    assert (tmp_path / "figure1_pass_vs_churn.png").stat().st_size > 10_000
+
+
+def test_cohort_without_curves_is_a_clear_error(tmp_path):
+    result = CliRunner().invoke(main, ["benchmark", "cohort", "--out", str(tmp_path)])
+    assert result.exit_code == 1
+    assert "run `sbi-churn benchmark curves` first" in result.output
