@@ -53,6 +53,8 @@ class DiagnosticsReport:
         Observed site (or ``a+b`` for the joint, whole-level LOO) -> LOO result.
     warnings:
         One plain-words message per failed check: what is wrong, what it means, what to try.
+    notes:
+        Checks that could not run, and why (e.g. energies not recorded, so no E-BFMI).
     """
 
     parameters: pd.DataFrame
@@ -62,6 +64,7 @@ class DiagnosticsReport:
     bfmi: np.ndarray | None
     loo: dict[str, azc.LooResult] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -91,6 +94,8 @@ class DiagnosticsReport:
             lines += [f"**{len(self.warnings)} check(s) failed:**", ""]
             lines += [f"- {w}" for w in self.warnings]
             lines.append("")
+        if self.notes:
+            lines += ["Not checked:", ""] + [f"- {n}" for n in self.notes] + [""]
         lines += ["## Sampler", "", "| chain | divergences | E-BFMI |", "|---|---|---|"]
         for c in range(self.n_chains):
             div = "n/a" if self.divergences is None else str(int(self.divergences[c]))
@@ -173,6 +178,17 @@ def diagnose(obj: Any, var_names: list[str] | None = None) -> DiagnosticsReport:
                 pass
     report = DiagnosticsReport(table, n_chains, n_draws, divergences, bfmi, loo)
     report.warnings = _warnings(report)
+    if divergences is None:
+        report.notes.append(
+            "divergences: the sampler did not record 'diverging' in its sample stats."
+        )
+    if bfmi is None:
+        report.notes.append(
+            "E-BFMI: the sampler did not record energies; run NUTS with "
+            "extra_fields=('diverging', 'energy') to check it."
+        )
+    if not loo:
+        report.notes.append("PSIS-LOO: the posterior has no log_likelihood group.")
     return report
 
 

@@ -100,6 +100,7 @@ def test_missing_energy_is_reported_as_not_recorded_not_as_a_failure():
     report = diagnose(obj)
     assert report.bfmi is None and report.ok
     assert "not recorded" in report.to_markdown()
+    assert any("extra_fields=('diverging', 'energy')" in n for n in report.notes)
 
 
 def test_an_influential_level_gives_a_pareto_k_warning_naming_it():
