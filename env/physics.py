@@ -31,7 +31,7 @@ RADIUS = 20.0  # px, every item is a circle of this radius
 GRAVITY = 2000.0  # px/s^2
 FRICTION = 1.0  # high friction locks piles, halving settle steps against 0.3
 WALL = 2 * RADIUS  # px, half-thickness of the floor and side walls
-PURGE_STEPS = 2  # collision_persistence = 1, so two separated steps empty the contact cache
+PURGE_STEPS = 1  # collision_persistence = 1: one separated step empties the contact cache
 _F = pb.BodyFields
 
 
