@@ -261,7 +261,9 @@ class BlastGame:
         cells_ok, hit_ok = cells[ok][first], hit[ok][first]
         missing = ~ok & ~targets[hit]
         if missing.any():
-            missing &= ~np.isin(key, keys)
+            covered = np.zeros(self.n_items, dtype=bool)
+            covered[keys] = True
+            missing &= ~covered[key]
         if missing.any():  # taps that miss every target snap to the nearest target
             d = self._tap_points_x2[cells[missing]] @ self.pos[target].T
             d += (self.pos[target] ** 2).sum(1)

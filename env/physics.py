@@ -79,6 +79,30 @@ def _direct_step(space: pymunk.Space):
     return lambda dt: cp_step(raw, dt)
 
 
+def _body_writer(space: pymunk.Space, buf: pb.Buffer):
+    """``() -> None`` writing positions and velocities from ``buf`` to every body, through one
+    reused cffi struct (``pymunk.batch.set_space_bodies`` builds it anew on every call)."""
+    fields = _F.POSITION | _F.VELOCITY
+    try:
+        from pymunk._chipmunk import ffi, lib
+
+        data = ffi.new("pmBatchedData *")
+        data.fields = fields.value
+        data.floatArray, data.intArray = buf._float_arr, buf._int_arr
+        each, raw = lib.cpSpaceEachBody, space._space
+        setter = ffi.addressof(lib, "pmSpaceBodySetIteratorFuncBatched")
+        arr, total = buf._float_arr, buf._float_arr.num
+    except (ImportError, AttributeError):  # pragma: no cover - another pymunk layout
+        return lambda: pb.set_space_bodies(space, fields, buf)
+
+    def write() -> None:
+        arr.num = 0  # the setter walks the records from the start, as set_space_bodies does
+        each(raw, setter, data)
+        arr.num = total
+
+    return write
+
+
 class _VelocityReader:
     """``() -> (2 * n_records,) float64`` velocities of all bodies, through one reused cffi
     struct and numpy view (pymunk.batch builds both anew on every call, ~15 µs; this ~3 µs).
@@ -153,8 +177,9 @@ class Pile:
         self._write = pb.Buffer()
         # Batch records come in native order: the dynamic bodies as added, then the static body
         # (it has shapes). One extra record keeps the static body where it is (origin, at rest).
-        self._records = np.zeros((n + 1, 4))
+        self._records = np.zeros((n + 1, 4))  # velocity columns and static record stay 0
         self._write.set_float_buf(self._records)
+        self._set_bodies = _body_writer(space, self._write)
         # Far-away, pairwise separated parking spots for the contact purge.
         self._far = np.stack([np.arange(n) * 4 * RADIUS + RADIUS, np.full(n, -1e5)], axis=1)
         self.steps_taken = 0  # physics steps of the last settle (benchmarks read it)
@@ -170,10 +195,9 @@ class Pile:
         return flat.reshape(-1, 2)[: self.n].copy()
 
     def _put(self, positions: np.ndarray) -> None:
+        """Write every body's position, at rest (velocities were zeroed in ``__init__``)."""
         self._records[: self.n, :2] = positions
-        self._records[:, 2:] = 0.0
-        self._records[self.n, :2] = 0.0
-        pb.set_space_bodies(self.space, _F.POSITION | _F.VELOCITY, self._write)
+        self._set_bodies()
 
     def set_canonical(self, positions: np.ndarray, dt: float) -> None:
         """Empty the contact cache, then place every body at ``positions`` at rest."""
