@@ -18,6 +18,11 @@ __all__ = ["SUBCOMMANDS", "main"]
 
 #: subcommand name -> ("module under sbi_churn.cli", "click command attribute", "one-line help")
 SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
+    "forecast": (
+        "forecast",
+        "forecast",
+        "The main job: fit on released levels, forecast new ones with intervals, report.",
+    ),
     "validate": (
         "validate",
         "validate",
@@ -29,6 +34,9 @@ SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
     "table2": ("table2", "table2", "The paper's Table 2: MCTS variants and PPO, hardest levels."),
     "features": ("features", "features", "Per-level F16/F20/F3/F3P features from a Runs table."),
     "evaluate": ("evaluate", "evaluate", "Cross-validate predictors as in the paper (Table 1)."),
+    "fit": ("fit", "fit", "Fit the Bayesian population model; posterior, predictions, report."),
+    "predict": ("predict", "predict", "Rates with intervals for new levels from a stored fit."),
+    "diagnose": ("diagnose", "diagnose", "R-hat, ESS, divergences, E-BFMI, LOO of a posterior."),
     "benchmark": (
         "benchmark",
         "benchmark",

@@ -1,0 +1,95 @@
+"""Writers shared by ``sbi-churn fit``, ``predict`` and ``diagnose``: tables, plots, report.md."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from ..io import write_table
+
+__all__ = ["write_diagnostics", "write_plots", "write_predictions", "write_report"]
+
+
+def write_predictions(
+    predictor: Any, features: pd.DataFrame, out_dir: Path, interval: float
+) -> dict[str, pd.DataFrame]:
+    """``predictions.csv`` (per level: rates with ``_lo``/``_hi``) and ``retention.csv``."""
+    predictions = predictor.predict(features, interval=interval)
+    retention = predictor.retention_curve(features, interval=interval)
+    tables = {"predictions": predictions, "retention": retention}
+    for name, table in tables.items():
+        write_table(table.reset_index(), out_dir / f"{name}.csv")
+    return tables
+
+
+def write_diagnostics(report: Any, out_dir: Path) -> Path:
+    """``diagnostics.md`` from a :class:`~sbi_churn.diagnostics.DiagnosticsReport`."""
+    path = out_dir / "diagnostics.md"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(report.to_markdown())
+    return path
+
+
+def write_plots(
+    posterior: Any,
+    retention: pd.DataFrame | None,
+    out_dir: Path,
+    *,
+    observed_human: pd.DataFrame | None = None,
+    var_names: list[str] | None = None,
+) -> dict[str, str]:
+    """PNG plots; returns ``{description: file name}`` of those written."""
+    from .. import arviz_compat as azc
+    from ..plots.diagnostics import plot_ppc_levels, plot_retention, plot_trace_rank
+
+    files = {}
+    plot_trace_rank(posterior, var_names, path=out_dir / "trace_rank.png")
+    files["trace and rank plots"] = "trace_rank.png"
+    if "posterior_predictive" in azc.groups(posterior):
+        plot_ppc_levels(posterior, path=out_dir / "ppc_levels.png")
+        files["posterior predictive over levels"] = "ppc_levels.png"
+    if retention is not None:
+        observed = None
+        if observed_human is not None and len(observed_human) == len(retention):
+            # Observed retention only when every level has telemetry (a full cohort path).
+            table = observed_human.set_index("level").sort_index()
+            observed = (1 - table["churn_rate"]).cumprod()
+        plot_retention(retention, observed=observed, path=out_dir / "retention.png")
+        files["retention curve"] = "retention.png"
+    return files
+
+
+def write_report(
+    out_dir: Path,
+    *,
+    title: str,
+    lines: list[str],
+    files: dict[str, str],
+    report: Any = None,
+) -> Path:
+    """A short ``report.md``: what was done, the verdict, warnings, links to every output."""
+    text = [f"# {title}", "", *lines, ""]
+    if report is not None:
+        if report.ok:
+            text += ["**Diagnostics: all checks passed.**", ""]
+        else:
+            text += ["**Diagnostics: some checks failed — read before using the results.**", ""]
+            text += [f"- {w}" for w in report.warnings]
+            text.append("")
+        if report.notes:
+            text += ["Not checked:", "", *[f"- {n}" for n in report.notes], ""]
+    text += ["## Outputs", ""]
+    for description, name in files.items():
+        if name.endswith(".png"):
+            text.append(f"- {description}: [{name}]({name})")
+        else:
+            text.append(f"- {description}: [`{name}`]({name})")
+    pngs = [(d, n) for d, n in files.items() if n.endswith(".png")]
+    if pngs:
+        text.append("")
+        text += [f"![{d}]({n})" for d, n in pngs]
+    path = out_dir / "report.md"
+    path.write_text("\n".join(text) + "\n")
+    return path

@@ -1,0 +1,59 @@
+"""``sbi-churn diagnose POSTERIOR.nc``: MCMC and LOO diagnostics of a stored posterior."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ..errors import SbiChurnError
+
+
+@click.command()
+@click.argument("posterior", type=click.Path(dir_okay=True))
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Write the Markdown report here instead of printing it.",
+)
+@click.option(
+    "--var",
+    "var_names",
+    multiple=True,
+    help="Posterior variable to check (repeatable; default: all).",
+)
+@click.option("--strict", is_flag=True, help="Exit with status 1 when any check fails.")
+def diagnose(posterior: str, out: str | None, var_names: tuple[str, ...], strict: bool) -> None:
+    """Check a posterior (netCDF from `sbi-churn fit`, or its output folder).
+
+    Reports R-hat, bulk and tail ESS, divergences, E-BFMI and PSIS-LOO with Pareto-k, and
+    explains in plain words each check that fails and what to try.
+    """
+    from .. import arviz_compat as azc
+    from ..diagnostics import diagnose as run_diagnose
+
+    path = Path(posterior)
+    if path.is_dir():
+        path = path / "posterior.nc"
+    if not path.is_file():
+        raise SbiChurnError(f"{path}: no such posterior file; give a posterior.nc")
+    try:
+        obj = azc.load(path)
+    except OSError as exc:
+        raise SbiChurnError(f"{path}: could not be read as netCDF ({exc})") from exc
+    try:
+        report = run_diagnose(obj, list(var_names) or None)
+    except KeyError as exc:
+        raise SbiChurnError(f"{path}: {exc.args[0]}") from exc
+    text = report.to_markdown()
+    if out is None:
+        click.echo(text, nl=False)
+    else:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        Path(out).write_text(text)
+        click.echo(f"Wrote {out}.")
+    for warning in report.warnings:
+        click.secho(f"Warning: {warning}", fg="yellow", err=True)
+    if strict and not report.ok:
+        raise SystemExit(1)

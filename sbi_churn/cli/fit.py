@@ -1,0 +1,162 @@
+"""``sbi-churn fit``: fit the Bayesian population model and write posterior, tables, report."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ._posterior_report import (
+    write_diagnostics,
+    write_plots,
+    write_predictions,
+    write_report,
+)
+
+
+@click.command()
+@click.option(
+    "--features",
+    "features_path",
+    type=click.Path(dir_okay=False),
+    required=True,
+    help="Features table of the whole level sequence (CSV or Parquet).",
+)
+@click.option(
+    "--human",
+    "human_path",
+    type=click.Path(dir_okay=False),
+    required=True,
+    help="Human table of the levels with telemetry.",
+)
+@click.option("--out", type=click.Path(file_okay=False), required=True, help="Output folder.")
+@click.option("--chains", type=click.IntRange(min=1), default=4, show_default=True)
+@click.option("--warmup", type=click.IntRange(min=1), default=1000, show_default=True)
+@click.option("--draws", type=click.IntRange(min=1), default=1000, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option(
+    "--interval",
+    type=click.FloatRange(0, 1, min_open=True, max_open=True),
+    default=0.9,
+    show_default=True,
+    help="Probability of the predictive intervals.",
+)
+@click.option(
+    "--target-accept",
+    type=click.FloatRange(0, 1, min_open=True, max_open=True),
+    default=0.85,
+    show_default=True,
+    help="NUTS target acceptance; raise it (0.95) if the fit reports divergences.",
+)
+@click.option(
+    "--grid-skill",
+    type=click.IntRange(min=2),
+    default=16,
+    show_default=True,
+    help="Skill quadrature points of the player-type grid.",
+)
+@click.option(
+    "--grid-failures",
+    type=click.IntRange(min=1),
+    default=40,
+    show_default=True,
+    help="Most failed attempts a player type tolerates on the grid.",
+)
+def fit(
+    features_path: str,
+    human_path: str,
+    out: str,
+    chains: int,
+    warmup: int,
+    draws: int,
+    seed: int,
+    interval: float,
+    target_accept: float,
+    grid_skill: int,
+    grid_failures: int,
+) -> None:
+    """Fit the Bayesian population model to a level sequence and its telemetry.
+
+    Writes to OUT: the posterior (posterior.nc, netCDF, readable by ArviZ), the stored model
+    that `sbi-churn predict` reuses (model.json, features.csv, human.csv), predictions.csv and
+    retention.csv with intervals, diagnostics.md, plots (PNG) and report.md linking them.
+    Warns in plain words when a diagnostic is off.
+    """
+    from tqdm.auto import tqdm
+
+    from ..diagnostics import diagnose
+    from ..io import read_features, read_human
+    from ..model_store import predictor_to_arviz, save_model
+    from ..predictors.bayesian import BayesianPopulationPredictor
+
+    out_dir = Path(out)
+    steps = tqdm(total=5, desc="fit", unit="step", disable=None)
+    steps.set_postfix_str("reading tables")
+    features = read_features(features_path)
+    human = read_human(human_path, n_levels=len(features))
+    steps.update()
+    steps.set_postfix_str(f"NUTS, {chains} chains x ({warmup} warm-up + {draws} draws)")
+    predictor = BayesianPopulationPredictor(
+        num_chains=chains,
+        num_warmup=warmup,
+        num_samples=draws,
+        target_accept=target_accept,
+        n_skill=grid_skill,
+        max_failures=grid_failures,
+        seed=seed,
+    )
+    predictor.fit(features, human)
+    steps.update()
+    steps.set_postfix_str("posterior predictive and ArviZ export")
+    posterior = predictor_to_arviz(predictor)
+    save_model(predictor, out_dir, arviz_obj=posterior)
+    steps.update()
+    steps.set_postfix_str("predictions and diagnostics")
+    tables = write_predictions(predictor, features, out_dir, interval)
+    report = diagnose(posterior, var_names=_checked_sites(posterior))
+    write_diagnostics(report, out_dir)
+    steps.update()
+    steps.set_postfix_str("plots")
+    plots = write_plots(posterior, tables["retention"], out_dir, observed_human=human)
+    steps.update()
+    steps.close()
+    settings = (
+        f"{chains} chains x ({warmup} warm-up + {draws} draws), seed {seed}, "
+        f"target_accept {target_accept}, type grid {grid_skill} skills x "
+        f"{grid_failures} failures, {interval:.0%} intervals"
+    )
+    write_report(
+        out_dir,
+        title="Bayesian population model fit",
+        lines=[
+            f"Fitted on `{features_path}` ({len(features)} levels) and `{human_path}` "
+            f"({len(human)} levels with telemetry); {settings}.",
+        ],
+        files={
+            "posterior (netCDF, ArviZ)": "posterior.nc",
+            "stored model for `sbi-churn predict`": "model.json",
+            **{f"{name} table": f"{name}.csv" for name in tables},
+            "diagnostics": "diagnostics.md",
+            **plots,
+        },
+        report=report,
+    )
+    for warning in report.warnings:
+        click.secho(f"Warning: {warning}", fg="yellow", err=True)
+    for note in report.notes:
+        click.echo(f"Note: not checked: {note}", err=True)
+    verdict = "all diagnostics passed" if report.ok else f"{len(report.warnings)} warning(s)"
+    click.echo(f"Wrote {out_dir / 'report.md'} ({verdict}).")
+
+
+def _checked_sites(posterior) -> list[str] | None:
+    """The model's parameters (global sites and difficulty residuals), not derived sites."""
+    from .. import arviz_compat as azc
+
+    try:
+        from ..population.bayes_model import GLOBAL_SITES
+    except ImportError:  # pragma: no cover - the model module ships with the predictor
+        return None
+    present = set(azc.group(posterior, "posterior").data_vars)
+    names = [n for n in (*GLOBAL_SITES, "difficulty_eps") if n in present]
+    return names or None

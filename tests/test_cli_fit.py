@@ -1,0 +1,129 @@
+"""`sbi-churn fit`, `predict` and `diagnose` end to end on a small simulated sequence."""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from sbi_churn import arviz_compat as azc
+from sbi_churn.cli import main
+
+pytestmark = pytest.mark.skipif(
+    importlib.util.find_spec("sbi_churn.predictors.bayesian") is None,
+    reason="the Bayesian population predictor is not in this checkout yet",
+)
+
+N_LEVELS, N_TELEMETRY = 10, 8
+
+
+@pytest.fixture(scope="module")
+def fitted(tmp_path_factory):
+    from sbi_churn.io import write_table
+    from sbi_churn.population.bayes_model import simulate_dataset
+
+    root = tmp_path_factory.mktemp("cli_fit")
+    features, human, _ = simulate_dataset(N_LEVELS, 2, seed=3)
+    write_table(features, root / "features.csv")
+    write_table(human[human["level"] <= N_TELEMETRY], root / "human.csv")
+    args = ["fit", "--features", str(root / "features.csv"), "--human", str(root / "human.csv")]
+    args += ["--out", str(root / "fit"), "--chains", "2", "--warmup", "40", "--draws", "40"]
+    args += ["--grid-skill", "6", "--grid-failures", "12"]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    return root, features, result
+
+
+def test_fit_writes_posterior_tables_diagnostics_plots_and_a_linking_report(fitted):
+    root, _, _ = fitted
+    out = root / "fit"
+    for name in (
+        "posterior.nc",
+        "model.json",
+        "predictions.csv",
+        "retention.csv",
+        "diagnostics.md",
+        "trace_rank.png",
+        "ppc_levels.png",
+        "retention.png",
+    ):
+        assert (out / name).is_file(), name
+        assert f"({name})" in (out / "report.md").read_text()
+
+
+def test_fit_posterior_has_every_arviz_group_over_levels(fitted):
+    root, _, _ = fitted
+    obj = azc.load(root / "fit" / "posterior.nc")
+    assert set(azc.GROUPS) <= set(azc.groups(obj))
+    post = azc.group(obj, "posterior")
+    assert post.sizes["chain"] == 2 and post.sizes["draw"] == 40
+    np.testing.assert_array_equal(post["level"].values, np.arange(1, N_LEVELS + 1))
+    ll = azc.group(obj, "log_likelihood")
+    assert ll["pass_rate_obs"].dims == ("chain", "draw", "observed_level")
+    assert ll.sizes["observed_level"] == N_TELEMETRY
+    assert azc.group(obj, "posterior_predictive")["pass_rate"].sizes["level"] == N_LEVELS
+
+
+def test_fit_predictions_have_intervals_for_every_level(fitted):
+    root, _, _ = fitted
+    table = pd.read_csv(root / "fit" / "predictions.csv")
+    assert table["level"].tolist() == list(range(1, N_LEVELS + 1))
+    for rate in ("pass_rate", "churn_rate"):
+        assert (table[f"{rate}_lo"] <= table[rate]).all()
+        assert (table[rate] <= table[f"{rate}_hi"]).all()
+
+
+def test_fit_warns_in_plain_words_when_diagnostics_are_off(fitted):
+    _, _, result = fitted
+    # 2 chains x 40 draws cannot reach a bulk ESS of 400.
+    assert "Warning: Bulk ESS is below 400" in result.output
+    assert "Run more draws (--draws)" in result.output
+
+
+def test_predict_reuses_the_fit_and_predicts_appended_levels(fitted):
+    root, features, _ = fitted
+    from sbi_churn.io import write_table
+
+    extra = features.iloc[[2, 5]].assign(level=[N_LEVELS + 1, N_LEVELS + 2])
+    write_table(pd.concat([features, extra]), root / "longer.csv")
+    args = ["predict", "--posterior", str(root / "fit"), "--features", str(root / "longer.csv")]
+    result = CliRunner().invoke(main, [*args, "--out", str(root / "pred")])
+    assert result.exit_code == 0, result.output
+    assert "2 new" in result.output
+    table = pd.read_csv(root / "pred" / "predictions.csv")
+    assert len(table) == N_LEVELS + 2
+    assert table[["pass_rate_lo", "pass_rate_hi"]].notna().all().all()
+    assert (root / "pred" / "report.md").is_file()
+
+
+def test_predict_on_the_fitted_sequence_matches_the_fit(fitted):
+    root, _, _ = fitted
+    args = ["predict", "--posterior", str(root / "fit"), "--features", str(root / "features.csv")]
+    result = CliRunner().invoke(main, [*args, "--out", str(root / "same")])
+    assert result.exit_code == 0, result.output
+    pd.testing.assert_frame_equal(
+        pd.read_csv(root / "same" / "predictions.csv"),
+        pd.read_csv(root / "fit" / "predictions.csv"),
+    )
+
+
+def test_diagnose_prints_the_report_and_strict_fails_on_warnings(fitted):
+    root, _, _ = fitted
+    result = CliRunner().invoke(main, ["diagnose", str(root / "fit" / "posterior.nc")])
+    assert result.exit_code == 0, result.output
+    assert "# Posterior diagnostics" in result.output and "## PSIS-LOO" in result.output
+    strict = CliRunner().invoke(main, ["diagnose", str(root / "fit"), "--strict"])
+    assert strict.exit_code == 1
+
+
+def test_diagnose_and_predict_name_a_missing_posterior(tmp_path):
+    result = CliRunner().invoke(main, ["diagnose", str(tmp_path / "none.nc")])
+    assert result.exit_code != 0 and "no such posterior file" in result.output
+    assert "Traceback" not in result.output
+    (tmp_path / "f.csv").write_text("level,a\n1,0.5\n")
+    args = ["predict", "--posterior", str(tmp_path), "--features", str(tmp_path / "f.csv")]
+    result = CliRunner().invoke(main, [*args, "--out", str(tmp_path / "o")])
+    assert result.exit_code != 0 and "not a stored model" in result.output
