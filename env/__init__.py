@@ -11,11 +11,20 @@ An open stand-in for the paper's Angry Birds Dream Blast (Roohi et al. 2021, Sec
   (:mod:`.ladder`): :func:`ladder`, :func:`generate_ladder`, :func:`write_ladder`.
 - Reference policies (:mod:`.policies`).
 
-Additions beyond the agreed interface: ``BlastGame.reset(seed)``, ``legal_targets()``,
-``resolve_tap(a)``, ``tap_items()``, ``group_labels()``, ``goals_left``, ``goal_counts``,
-``moves_left``, ``restore(..., reseed=)`` as an alias of ``seed``; ``BlastPuzzleEnv`` takes
+Additions beyond the agreed interface: ``BlastGame.reset(seed)``, ``legal_targets()`` (legal
+actions and the item each acts on), ``resolve_tap(a)``, ``tap_items()``, ``group_labels()``,
+``target_mask()``, ``goals_left``, ``goal_counts``, ``moves_left``, ``restore(..., reseed=)``
+as an alias of ``seed``, and a writable ``fidelity`` attribute (a planner may switch one game
+object between fidelities; snapshots are fidelity-free). ``BlastPuzzleEnv`` also takes
 ``render_size`` (the people's frame, default 480 px). In compact mode ``image`` is
-``Box(0, 1, (11, 16, 16), float32)``, channels first.
+``Box(0, 1, (11, 16, 16), float32)``, channels first; ``vector`` is ``Box(0, 1, (12,))``.
+``generate_ladder``'s ``seed`` defaults to the committed ladder's ``LADDER_SEED``.
+
+Planning fidelity (:data:`.physics.FIDELITIES`): the same game with 6 physics steps of a
+2-iteration solver per move instead of settling to rest (~20 steps of 5 iterations). It
+predicts full fidelity's outcome of the next move about 7 times in 10 (goal units alone about
+8 in 10; ``benchmarks/bench_env.py``). Snapshots, restores and bit-identical replays hold
+at both fidelities.
 """
 
 from __future__ import annotations
