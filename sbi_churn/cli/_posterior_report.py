@@ -9,7 +9,24 @@ import pandas as pd
 
 from ..io import write_table
 
-__all__ = ["write_diagnostics", "write_plots", "write_predictions", "write_report"]
+__all__ = [
+    "model_parameters",
+    "write_diagnostics",
+    "write_plots",
+    "write_predictions",
+    "write_report",
+]
+
+
+def model_parameters(posterior: Any) -> list[str] | None:
+    """The population model's parameters present in a posterior (global sites and difficulty
+    residuals, not derived sites), or ``None`` (check everything) for another model."""
+    from .. import arviz_compat as azc
+    from ..population.bayes_model import GLOBAL_SITES
+
+    present = set(azc.group(posterior, "posterior").data_vars)
+    names = [n for n in (*GLOBAL_SITES, "difficulty_eps") if n in present]
+    return names or None
 
 
 def write_predictions(

@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from ..errors import SbiChurnError
+from ._posterior_report import model_parameters
 
 
 @click.command()
@@ -27,6 +28,8 @@ from ..errors import SbiChurnError
 def diagnose(posterior: str, out: str | None, var_names: tuple[str, ...], strict: bool) -> None:
     """Check a posterior (netCDF from `sbi-churn fit`, or its output folder).
 
+    By default checks the population model's parameters when the posterior is one of
+    `sbi-churn fit` (derived per-level rates are functions of them), else every variable.
     Reports R-hat, bulk and tail ESS, divergences, E-BFMI and PSIS-LOO with Pareto-k, and
     explains in plain words each check that fails and what to try.
     """
@@ -43,7 +46,7 @@ def diagnose(posterior: str, out: str | None, var_names: tuple[str, ...], strict
     except OSError as exc:
         raise SbiChurnError(f"{path}: could not be read as netCDF ({exc})") from exc
     try:
-        report = run_diagnose(obj, list(var_names) or None)
+        report = run_diagnose(obj, list(var_names) or model_parameters(obj))
     except KeyError as exc:
         raise SbiChurnError(f"{path}: {exc.args[0]}") from exc
     text = report.to_markdown()

@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from ._posterior_report import (
+    model_parameters,
     write_diagnostics,
     write_plots,
     write_predictions,
@@ -113,7 +114,7 @@ def fit(
     steps.update()
     steps.set_postfix_str("predictions and diagnostics")
     tables = write_predictions(predictor, features, out_dir, interval)
-    report = diagnose(posterior, var_names=_checked_sites(posterior))
+    report = diagnose(posterior, var_names=model_parameters(posterior))
     write_diagnostics(report, out_dir)
     steps.update()
     steps.set_postfix_str("plots")
@@ -147,16 +148,3 @@ def fit(
         click.echo(f"Note: not checked: {note}", err=True)
     verdict = "all diagnostics passed" if report.ok else f"{len(report.warnings)} warning(s)"
     click.echo(f"Wrote {out_dir / 'report.md'} ({verdict}).")
-
-
-def _checked_sites(posterior) -> list[str] | None:
-    """The model's parameters (global sites and difficulty residuals), not derived sites."""
-    from .. import arviz_compat as azc
-
-    try:
-        from ..population.bayes_model import GLOBAL_SITES
-    except ImportError:  # pragma: no cover - the model module ships with the predictor
-        return None
-    present = set(azc.group(posterior, "posterior").data_vars)
-    names = [n for n in (*GLOBAL_SITES, "difficulty_eps") if n in present]
-    return names or None
