@@ -383,12 +383,21 @@ class BlastGame:
         self.kind[slots], self.hp[slots], self.aux[slots] = fx.BUBBLE, 0, 0
         staying = np.ones(self.n_items, dtype=bool)
         staying[slots] = False
-        for k, i in enumerate(slots[np.argsort(pos[slots, 1], kind="stable")].tolist()):
-            x = min(max(pos[i, 0] + jitter[k], RADIUS), self.width - RADIUS)
-            column = staying & (np.abs(pos[:, 0] - x) < 1.8 * RADIUS)
-            top = pos[column, 1].max() if column.any() else -RADIUS
-            pos[i] = (x, top + 2 * RADIUS + 0.5)
-            staying[i] = True
+        order = slots[np.argsort(pos[slots, 1], kind="stable")]
+        xs = np.minimum(np.maximum(pos[order, 0] + jitter, RADIUS), self.width - RADIUS)
+        # Highest staying item within 1.8 R of each new column, then stack the new items in
+        # order on top of it and of each other (the same maxima a one-by-one scan finds).
+        window = np.abs(pos[staying, 0][None, :] - xs[:, None]) < 1.8 * RADIUS
+        tops = np.where(window, pos[staying, 1][None, :], -np.inf).max(axis=1, initial=-np.inf)
+        placed: list[tuple[float, float]] = []
+        for x, top in zip(xs.tolist(), tops.tolist(), strict=True):
+            for px, py in placed:
+                if abs(px - x) < 1.8 * RADIUS and py > top:
+                    top = py
+            if top == -np.inf:
+                top = -RADIUS
+            placed.append((x, top + 2 * RADIUS + 0.5))
+        pos[order] = placed
 
     def _reshuffle_until_playable(self) -> int:
         """Shuffle bubble colours (no move spent) until a target exists; return how many times."""
