@@ -16,8 +16,9 @@ Prints, for a random policy over ladder levels:
   the same tap ``b``; the outcome of ``b`` (bubbles popped, goal units cleared) is compared.
 
 Targets on an idle core: >= 300 full moves/s with observations, >= 1 500 planning moves/s,
-snapshot <= 50 us, restore <= 1.5 ms. The machine is shared, so read the ratios to the
-physics bound, which the load slows alike.
+snapshot <= 50 us, restore <= 1.5 ms. All times are CPU time of this process
+(``time.process_time``), so other jobs on a shared machine do not count; cache contention
+still slows everything a little, the physics bound alike.
 """
 
 from __future__ import annotations
@@ -30,6 +31,13 @@ import numpy as np
 from sbi_churn.env import BlastGame, BlastPuzzleEnv, ladder
 from sbi_churn.env.physics import FIDELITIES, Pile
 from sbi_churn.env.policies import random_policy
+
+
+def _clock() -> float:
+    """CPU seconds of this process: on a shared machine wall time counts the other jobs' time
+    slices too, CPU time only ours (the game is single-threaded), so figures approach an idle
+    core's."""
+    return time.process_time()
 
 
 def _pin_one_core() -> None:
@@ -49,9 +57,9 @@ def physics_bound(levels, steps_per_level, fidelity: str) -> float:
         pile = Pile(game.n_items, game.width, game.height)
         pile.set_canonical(game.pos, settings.dt)
         pile.space.iterations = settings.iterations
-        t0 = time.perf_counter()
+        t0 = _clock()
         pile.step_only(steps, settings.dt)
-        total += time.perf_counter() - t0
+        total += _clock() - t0
     return total
 
 
@@ -63,14 +71,14 @@ def env_moves(levels, moves_per_level: int, obs_mode: str):
         env = BlastPuzzleEnv(level=level, obs_mode=obs_mode, move_budget_multiplier=4.0)
         _obs, info = env.reset(seed=1)
         n_steps = 0
-        t0 = time.perf_counter()
+        t0 = _clock()
         for _ in range(moves_per_level):
             action = rng.choice(np.flatnonzero(info["action_mask"]))
             _obs, _reward, terminated, _truncated, info = env.step(action)
             n_steps += info["settle_steps"]
             if terminated:
                 _obs, info = env.reset()
-        seconds += time.perf_counter() - t0
+        seconds += _clock() - t0
         steps.append(n_steps)
         moves += moves_per_level
     return moves, seconds, steps
@@ -83,13 +91,13 @@ def planning_moves(levels, moves_per_level: int):
     for level in levels:
         game = BlastGame(level, seed=1, move_budget=4 * level.move_limit, fidelity="planning")
         n_steps = 0
-        t0 = time.perf_counter()
+        t0 = _clock()
         for k in range(moves_per_level):
             _, done, info = game.step(random_policy(game, rng))
             n_steps += info["settle_steps"]
             if done:
                 game.reset(k)
-        seconds += time.perf_counter() - t0
+        seconds += _clock() - t0
         steps.append(n_steps)
         moves += moves_per_level
     return moves, seconds, steps
@@ -107,10 +115,10 @@ def snapshot_restore_us(level, reps: int = 400, repeats: int = 7) -> tuple[float
     best = [np.inf] * 3
     for _ in range(repeats):
         for k, call in enumerate(calls):
-            t0 = time.perf_counter()
+            t0 = _clock()
             for _ in range(reps):
                 call()
-            best[k] = min(best[k], (time.perf_counter() - t0) / reps * 1e6)
+            best[k] = min(best[k], (_clock() - t0) / reps * 1e6)
     return best[0], best[1], best[2]
 
 
@@ -121,9 +129,13 @@ def planning_agreement(levels, trials_per_level: int) -> tuple[float, float, int
     both = goal = total = 0
     for level in levels:
         game = BlastGame(level, seed=3, move_budget=10_000)
-        for _ in range(trials_per_level):
+        for trial in range(trials_per_level):
             game.fidelity = "full"
+            if game.done:
+                game.reset(trial)
             game.step(random_policy(game, rng))  # move on to a fresh state
+            if game.done:
+                continue
             snap = game.snapshot()
             a = random_policy(game, rng)
             outcomes = []
@@ -131,11 +143,16 @@ def planning_agreement(levels, trials_per_level: int) -> tuple[float, float, int
             for fidelity in ("full", "planning"):
                 game.restore(snap)
                 game.fidelity = fidelity
-                game.step(a)
+                _, done, _ = game.step(a)
+                if done:  # the level ended on move a: both fidelities agree on that
+                    outcomes.append(None)
+                    continue
                 if b is None:
                     b = random_policy(game, rng)
                 _, _, info = game.step(b)
                 outcomes.append((info["popped"], info["goal_progress"]))
+            if None in outcomes:
+                continue
             both += outcomes[0] == outcomes[1]
             goal += outcomes[0][1] == outcomes[1][1]
             total += 1
