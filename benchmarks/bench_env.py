@@ -13,7 +13,9 @@ Prints, for a random policy over ladder levels:
 - ``snapshot()`` and ``restore()`` microseconds;
 - how often a planning-fidelity simulation predicts the outcome of the next move that full
   fidelity gives: from a full-fidelity state, both fidelities play the same tap ``a``, then
-  the same tap ``b``; the outcome of ``b`` (bubbles popped, goal units cleared) is compared.
+  the same tap ``b``; the outcome of ``b`` (bubbles popped, goal units cleared) is compared;
+- the goal units a 10-move goal-greedy rollout clears from the same snapshots at each
+  fidelity (the bias a planner's rollouts carry).
 
 Targets on an idle core: >= 300 full moves/s with observations, >= 1 500 planning moves/s,
 snapshot <= 50 us, restore <= 1.5 ms. All times are CPU time of this process
@@ -160,6 +162,40 @@ def planning_agreement(levels, trials_per_level: int) -> tuple[float, float, int
     return both / total, goal / total, total
 
 
+def rollout_bias(levels, starts_per_level: int = 4, seeds: int = 3, depth: int = 10):
+    """Mean goal units (and standard error) a goal-greedy rollout of ``depth`` moves clears
+    from the same snapshots (reseeded alike) at full and at planning fidelity: what a tree
+    search's rollouts see."""
+    from sbi_churn.env.policies import goal_greedy_policy
+
+    rng = np.random.default_rng(0)
+    starts = []
+    for level in levels:
+        game = BlastGame(level, seed=3, move_budget=10_000)
+        for _ in range(starts_per_level):
+            for _ in range(3):
+                if not game.done:
+                    game.step(random_policy(game, rng))
+            if not game.done:
+                starts.append((game, game.snapshot()))
+    out = {}
+    for fidelity in ("full", "planning"):
+        gains = []
+        for game, snap in starts:
+            for seed in range(seeds):
+                game.restore(snap, seed=seed)
+                game.fidelity = fidelity
+                policy_rng = np.random.default_rng(seed)
+                before = game.goals_cleared
+                for _ in range(depth):
+                    if game.done:
+                        break
+                    game.step(goal_greedy_policy(game, policy_rng))
+                gains.append(game.goals_cleared - before)
+        out[fidelity] = (float(np.mean(gains)), float(np.std(gains) / np.sqrt(len(gains))))
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--moves", type=int, default=600, help="moves per fidelity, in all")
@@ -196,6 +232,11 @@ def main() -> None:
     print(
         f"planning predicts full fidelity's next-move outcome: popped and goal units "
         f"{both:.0%}, goal units {goal:.0%} ({total} trials)"
+    )
+    bias = rollout_bias(levels[1::2])
+    print(
+        "10-move goal-greedy rollouts, goal units cleared: "
+        + ", ".join(f"{k} {m:.1f} +- {se:.1f}" for k, (m, se) in bias.items())
     )
     print(
         "targets (idle core): full >= 300/s, planning >= 1500/s, snapshot <= 50 us, "
