@@ -319,7 +319,7 @@ class BlastGame:
             popped |= near & (kind == fx.BALLOON) & (color == c)
             crate_hit = near & (kind == fx.CRATE)
             remove = popped.copy()
-            made = fx.booster_for(int(members.sum()))
+            made = fx.booster_for(np.count_nonzero(members))
         else:
             hit, fired = fx.blast(pos, kind, color, self.aux, self._pairs, t)
             popped = hit & ((kind == fx.BUBBLE) | (kind == fx.BALLOON))
@@ -332,16 +332,16 @@ class BlastGame:
         for g, gtype in enumerate(self._goal_type):
             if gtype == "color":
                 of_color = popped & (kind == fx.BUBBLE) & (color == self._goal_color[g])
-                self.progress[g] += int(of_color.sum())
+                self.progress[g] += np.count_nonzero(of_color)
             elif gtype == "crate":
-                self.progress[g] += int(broken.sum())
+                self.progress[g] += np.count_nonzero(broken)
             else:
-                self.progress[g] += int((popped & (kind == fx.BALLOON)).sum())
+                self.progress[g] += np.count_nonzero(popped & (kind == fx.BALLOON))
         info = {
-            "popped": int((popped & (kind == fx.BUBBLE)).sum()),
-            "balloons_popped": int((popped & (kind == fx.BALLOON)).sum()),
-            "crates_hit": int(crate_hit.sum()),
-            "crates_broken": int(broken.sum()),
+            "popped": np.count_nonzero(popped & (kind == fx.BUBBLE)),
+            "balloons_popped": np.count_nonzero(popped & (kind == fx.BALLOON)),
+            "crates_hit": np.count_nonzero(crate_hit),
+            "crates_broken": np.count_nonzero(broken),
             "boosters_fired": fired,
             "booster_made": None,
             "snapped": snapped,
