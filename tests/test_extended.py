@@ -114,3 +114,18 @@ def test_without_boredom_and_with_endless_persistence_nobody_churns_on_easy_leve
     result = simulate_population(np.full(10, -1.0), params, 3000, seed=0)
     assert result.churn_rate.max() < 1e-3
     assert result.pass_rate.min() > 0.99
+
+
+def test_batched_simulation_equals_separate_runs():
+    d = simulate_difficulty(15, seed=4)
+    simulator = PopulationSimulator(15, 1500, seed=2)
+    params = [
+        TRUTH,
+        PopulationParams(skill_mean=-0.5, learning_rate=0.3, persistence_mean=3.0),
+        PopulationParams(difficulty_scale=2.0, boredom_mean=0.05, persistence_shape=1.0),
+    ]
+    for batched, p in zip(simulator.run_many(d, params), params, strict=True):
+        single = simulator.run(d, p)
+        np.testing.assert_array_equal(batched.players, single.players)
+        np.testing.assert_allclose(batched.pass_rate, single.pass_rate, rtol=1e-12)
+        np.testing.assert_allclose(batched.churn_rate, single.churn_rate, rtol=1e-12)

@@ -170,7 +170,7 @@ class PopulationSimulator:
         self._skill_z = traits.standard_normal(n_players)
         self._persistence_u = traits.random(n_players)
         self._boredom_u = traits.random(n_players)
-        if max_attempts > 256 or n_players >= 2**32 or n_levels >= 2**24:
+        if max_attempts > 256 or n_players >= 2**32 or n_levels >= 2**24:  # the hash's fields
             raise ValueError("the attempt-noise hash supports <= 256 attempts, < 2^32 players")
         self._seed_hash = _splitmix64(np.array([seed], dtype=np.uint64))[0]
         # Lazily filled level -> noise of the first block; generated once and reused.
@@ -232,78 +232,103 @@ class PopulationSimulator:
 
     def run(self, difficulty: np.ndarray, params: PopulationParams) -> SimulationResult:
         """Simulate the cohort through levels with normalised difficulty ``(n_levels,)``."""
+        return self.run_many(difficulty, [params])[0]
+
+    def _traits(self, params: list[PopulationParams]):
+        """Flattened traits of ``C`` copies of the cohort, one per parameter vector, ``(C*N,)``."""
+        skill, allowed, boredom = [], [], []
+        for p in params:
+            skill.append(p.skill_mean + p.skill_sd * self._skill_z)
+            # Attempts a player may make at one level before failing out: persistence + 1.
+            persistence = p.persistence_mean * self._standard_persistence(p.persistence_shape)
+            allowed.append(1 + np.minimum(np.floor(persistence), self.max_attempts - 1))
+            a = p.boredom_mean * p.boredom_concentration
+            b = (1 - p.boredom_mean) * p.boredom_concentration
+            boredom.append(special.betaincinv(a, b, self._boredom_u))
+        return (
+            np.concatenate(skill).astype(np.float32),
+            np.concatenate(allowed).astype(np.int64),
+            np.concatenate(boredom).astype(np.float32),
+        )
+
+    def run_many(
+        self, difficulty: np.ndarray, params: list[PopulationParams]
+    ) -> list[SimulationResult]:
+        """Simulate the cohort once per parameter vector, all in one vectorised pass.
+
+        Copy ``c`` of the cohort plays with ``params[c]`` and the same dice as every other
+        copy, so the results equal separate :meth:`run` calls; batching the candidates of one
+        CMA-ES generation shares numpy's per-call overhead among them.
+        """
         difficulty = np.asarray(difficulty, dtype=float)
         if difficulty.shape != (self.n_levels,):
             raise ValueError(f"difficulty has shape {difficulty.shape}, not ({self.n_levels},)")
-        p = params
-        g = np.float32(p.learning_rate)
-        skill = (p.skill_mean + p.skill_sd * self._skill_z).astype(np.float32)  # fixed traits
-        # Attempts a player may make at one level before failing out: persistence + 1.
-        persistence = p.persistence_mean * self._standard_persistence(p.persistence_shape)
-        allowed = 1 + np.minimum(np.floor(persistence), self.max_attempts - 1).astype(np.int64)
-        a = p.boredom_mean * p.boredom_concentration
-        b = (1 - p.boredom_mean) * p.boredom_concentration
-        boredom = special.betaincinv(a, b, self._boredom_u).astype(np.float32)
-        # Skill gained by the j-th attempt of a block, per block size.
-        steps = {}
-        active = np.arange(self.n_players)
-        n = self.n_levels
-        out = {k: np.full(n, np.nan) for k in ("pass", "churn", "pass_se", "churn_se")}
-        players = np.zeros(n, dtype=np.int64)
+        C, N, n = len(params), self.n_players, self.n_levels
+        skill, allowed, boredom = self._traits(params)
+        learning = np.array([p.learning_rate for p in params], dtype=np.float32)
+        scale = np.array([p.difficulty_scale for p in params])
+        copy_of = np.repeat(np.arange(C), N)  # flat index -> parameter vector
+        player_of = np.tile(np.arange(N), C)  # flat index -> player (whose dice)
+        active = np.arange(C * N)
+        stats = {k: np.full((C, n), np.nan) for k in ("pass", "churn", "pass_se", "churn_se")}
+        players = np.zeros((C, n), dtype=np.int64)
         for level in range(n):
-            n_active = active.size
-            players[level] = n_active
-            if n_active == 0:
-                continue
-            threshold = np.float32(p.difficulty_scale * difficulty[level])
+            if active.size == 0:
+                break
+            copy, who = copy_of[active], player_of[active]
+            count = np.bincount(copy, minlength=C)
+            players[:, level] = count
+            g = learning[copy]
             # gap: how far the noise must exceed the player's current skill to pass.
-            gap = threshold - skill[active]
-            left = allowed[active].copy()  # attempts still allowed at this level
-            attempts = np.zeros(n_active, dtype=np.int64)
-            passed = np.zeros(n_active, dtype=bool)
-            open_ = np.arange(n_active)
+            gap = (scale[copy] * difficulty[level]).astype(np.float32) - skill[active]
+            left = allowed[active]  # attempts still allowed at this level (a copy)
+            attempts = np.zeros(active.size, dtype=np.int64)
+            passed = np.zeros(active.size, dtype=bool)
+            open_ = np.arange(active.size)
             block, first = 0, 0
             while open_.size:
                 K = self.block_size(block)
-                if K not in steps:
-                    steps[K] = g * np.arange(K, dtype=np.float32)
                 if block == 0:
-                    noise = self._first_block(level)[active[open_]]
+                    noise = self._first_block(level)[who[open_]]
                 else:
-                    noise = self._later_noise(level, active[open_], first, K)
+                    noise = self._later_noise(level, who[open_], first, K)
                 first += K
-                success = noise - steps[K] > gap[open_, None]
+                steps = g[open_, None] * np.arange(K, dtype=np.float32)
+                success = noise - steps > gap[open_, None]
                 if left[open_].min() < K:  # some players fail out inside this block
                     success &= np.arange(K) < left[open_, None]
                 first_success = np.argmax(success, axis=1)
-                any_success = success[np.arange(len(open_)), first_success]
-                used = np.where(any_success, first_success + 1, K)
-                used = np.minimum(used, left[open_])
+                any_success = success[np.arange(open_.size), first_success]
+                used = np.minimum(np.where(any_success, first_success + 1, K), left[open_])
                 attempts[open_] += used
                 left[open_] -= used
                 passed[open_[any_success]] = True
-                # Failures before this block's next attempt raise the bar for the next block.
-                gap[open_] -= g * used
+                # Failures in this block raise the skill for the next block's attempts.
+                gap[open_] -= g[open_] * used
                 open_ = open_[~any_success & (left[open_] > 0)]
                 block += 1
-            bored = passed & (self._boredom_draw(level)[active] < boredom[active])
+            bored = passed & (self._boredom_draw(level)[who] < boredom[active])
             churned = ~passed | bored
             rate = np.where(passed, 1.0 / np.maximum(attempts, 1), 0.0)
-            mean_rate = rate.mean()
-            mean_churn = churned.mean()
-            out["pass"][level] = mean_rate
-            out["churn"][level] = mean_churn
-            var_rate = max(float(np.dot(rate, rate)) / n_active - mean_rate**2, 0.0)
-            out["pass_se"][level] = np.sqrt(var_rate / n_active)
-            out["churn_se"][level] = np.sqrt(mean_churn * (1 - mean_churn) / n_active)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                mean_rate = np.bincount(copy, rate, C) / count
+                mean_churn = np.bincount(copy, churned, C) / count
+                var_rate = np.maximum(np.bincount(copy, rate * rate, C) / count - mean_rate**2, 0)
+                stats["pass"][:, level] = mean_rate
+                stats["churn"][:, level] = mean_churn
+                stats["pass_se"][:, level] = np.sqrt(var_rate / count)
+                stats["churn_se"][:, level] = np.sqrt(mean_churn * (1 - mean_churn) / count)
             active = active[~churned]
-        return SimulationResult(
-            pass_rate=out["pass"],
-            churn_rate=out["churn"],
-            players=players,
-            pass_rate_se=out["pass_se"],
-            churn_rate_se=out["churn_se"],
-        )
+        return [
+            SimulationResult(
+                pass_rate=stats["pass"][c],
+                churn_rate=stats["churn"][c],
+                players=players[c],
+                pass_rate_se=stats["pass_se"][c],
+                churn_rate_se=stats["churn_se"][c],
+            )
+            for c in range(C)
+        ]
 
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)

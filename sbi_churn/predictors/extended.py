@@ -141,18 +141,26 @@ class ExtendedPredictor(RatePredictor):
         initial = self.initial or PopulationParams()
         import cma  # a core dependency, imported here to keep `import sbi_churn` light
 
-        def loss(simulator: PopulationSimulator, x: np.ndarray) -> float:
-            params = PopulationParams.from_vector(
-                x, initial.boredom_concentration, initial.persistence_shape
-            )
-            result = simulator.run(difficulty, params)
-            # A level nobody reaches has no rates: count it as the worst case (pass 0, churn 1).
-            pass_hat = np.nan_to_num(result.pass_rate[observed], nan=0.0)
-            churn_hat = np.nan_to_num(result.churn_rate[observed], nan=1.0)
-            return float(
-                np.mean((pass_hat - target_pass) ** 2) / var_pass
-                + self.churn_weight * np.mean((churn_hat - target_churn) ** 2) / var_churn
-            )
+        def losses(simulator: PopulationSimulator, candidates) -> list[float]:
+            params = [
+                PopulationParams.from_vector(
+                    np.asarray(x), initial.boredom_concentration, initial.persistence_shape
+                )
+                for x in candidates
+            ]
+            out = []
+            # One vectorised simulation for the whole CMA-ES generation (same dice for all).
+            for result in simulator.run_many(difficulty, params):
+                # A level nobody reaches has no rates: count it as the worst (pass 0, churn 1).
+                pass_hat = np.nan_to_num(result.pass_rate[observed], nan=0.0)
+                churn_hat = np.nan_to_num(result.churn_rate[observed], nan=1.0)
+                out.append(
+                    float(
+                        np.mean((pass_hat - target_pass) ** 2) / var_pass
+                        + self.churn_weight * np.mean((churn_hat - target_churn) ** 2) / var_churn
+                    )
+                )
+            return out
 
         lower, upper = SEARCH_BOUNDS
         x0 = np.clip(initial.to_vector(), lower + 1e-9, upper - 1e-9)
@@ -171,7 +179,7 @@ class ExtendedPredictor(RatePredictor):
                 es = cma.CMAEvolutionStrategy(x0, self.sigma0, options)
                 while not es.stop():
                     candidates = es.ask()
-                    es.tell(candidates, [loss(simulator, np.asarray(x)) for x in candidates])
+                    es.tell(candidates, losses(simulator, candidates))
             best = PopulationParams.from_vector(
                 es.result.xbest, initial.boredom_concentration, initial.persistence_shape
             )
