@@ -41,7 +41,7 @@ def plot_best_run_correlation(
             ax.plot(best["best_run_pct"], best["spearman_rho"], "*", ms=12, color=line.get_color())
     ax.set_xlabel("best runs used (%)")
     ax.set_ylabel("Spearman ρ with human pass rate")
-    ax.set_xlim(0, 100)
+    ax.set_xlim(0, 103)  # room for a marker at 100 %
     ax.grid(alpha=0.3)
     ax.legend()
     ax.set_title(title or "Correlation of best-run AI features with human pass rate")
