@@ -1,1 +1,14 @@
-"""AI players: PPO with ICM curiosity, the MCTS variants, and the playtesting runner."""
+"""AI players: PPO with ICM curiosity, the MCTS variants, and the playtesting runner.
+
+Modules, one job each (torch is imported only by the PPO modules):
+
+- :mod:`.ppo` (with :mod:`.ppo_losses`, :mod:`.networks`, :mod:`.icm`, :mod:`.vec_env`,
+  :mod:`.checkpoint`): PPO training, ``sbi-churn train-ppo``.
+- :mod:`.mcts`: one search, the paper's four variants by two switches (rollout policy, gamma).
+- :mod:`.players`: the Runs table's agents (``ppo``, ``mcts-*``, ``random``, ``greedy``), one
+  run of one level from a seed.
+- :mod:`.runner` (and :mod:`.ray_backend`): many runs, resumable, local pool or Ray,
+  ``sbi-churn playtest``.
+- :mod:`.table2`: the paper's Table 2, ``sbi-churn table2``.
+- :mod:`.toy_game`: a tiny grid game with the game's protocol, for tests.
+"""

@@ -314,7 +314,10 @@ class MCTS:
         cfg = self.config
         ret, discount = 0.0, 1.0
         for _ in range(cfg.rollout_moves):
-            if self.sim.done or self.sim.legal_actions().size == 0:
+            # No legality check here: the game reshuffles a board without targets, and the
+            # policies read the legal actions (or the mask) themselves; asking twice per move
+            # cost a tenth of the rollout.
+            if self.sim.done:
                 break
             reward, done, _ = self.sim.step(self.rollout_policy(self.sim, self.rng))
             ret += discount * reward

@@ -29,7 +29,8 @@ class MaskedCategorical(Categorical):
     so they are never sampled and add nothing to the entropy."""
 
     def __init__(self, logits: torch.Tensor, mask: torch.Tensor) -> None:
-        super().__init__(logits=masked_logits(logits, mask))
+        # No argument validation: it re-checks the logits on every call, a per-step cost.
+        super().__init__(logits=masked_logits(logits, mask), validate_args=False)
 
 
 def _layer(module: nn.Module, gain: float = 2**0.5) -> nn.Module:

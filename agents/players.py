@@ -11,7 +11,8 @@ Agent names (the Runs table's ``agent`` column)::
     greedy            the game's goal-greedy policy                  (human moves)
 
 :func:`play_run` plays one run and returns its Runs-table row: the keys of the contract plus
-``reward`` (sum of game rewards), ``wall_s``, ``fidelity`` (of the real game) and, for MCTS,
+``reward`` (sum of game rewards), ``wall_s``, ``fidelity`` (of the real game),
+``budget_multiplier`` (move budget / human move limit) and, for MCTS,
 ``planning_fidelity`` and ``iterations``. Everything random in a run comes from its ``seed``:
 the real game's spawns, the agent's choices and the planner's own generator.
 """
@@ -79,7 +80,7 @@ class AgentSpec:
 
     def extras(self) -> dict:
         """Columns stating how the runs were made (fidelity, search budget)."""
-        out: dict[str, Any] = {"fidelity": self.fidelity}
+        out: dict[str, Any] = {"fidelity": self.fidelity, "budget_multiplier": self.multiplier}
         if self.name.startswith("mcts"):
             out["planning_fidelity"] = self.planning_fidelity
             out["iterations"] = self.mcts_config.iterations

@@ -44,7 +44,9 @@ def summarise(runs: pd.DataFrame) -> pd.DataFrame:
     """Per (agent, level): ``pass_rate``, ``moves_left_ratio``, ``goals_cleared_pct`` (means
     over runs), ``runs``, and the fidelity columns the runs state."""
     df = add_run_metrics(runs)
-    extras = [c for c in ("fidelity", "planning_fidelity", "iterations") if c in df]
+    extras = [
+        c for c in ("fidelity", "budget_multiplier", "planning_fidelity", "iterations") if c in df
+    ]
     out = df.groupby(["agent", "level"], sort=True).agg(
         pass_rate=("passed", "mean"),
         moves_left_ratio=("moves_left_ratio", "mean"),
@@ -76,6 +78,8 @@ def to_markdown(summary: pd.DataFrame) -> str:
     for agent in [m for m in METHODS if m in set(summary["agent"])]:
         row = summary[summary["agent"] == agent].iloc[0]
         how = f"{int(row['runs'])} runs per level, game fidelity {row.get('fidelity', 'full')}"
+        if "budget_multiplier" in row:
+            how += f", move budget {row['budget_multiplier']:g} x the human limit"
         if agent.startswith("mcts"):
             how += (
                 f", {int(row['iterations'])} iterations per move, planning fidelity "
