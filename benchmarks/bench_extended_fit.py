@@ -8,7 +8,7 @@ of the paper's 95 266 players, and the fitted parameters against the truth.
 
 Run: ``python benchmarks/bench_extended_fit.py [--seeds 5] [--evaluations 300]
 [--players 3000] [--levels 168]``. Single-threaded (numpy); timings on a shared machine vary
-with its load, so compare ratios within one run.
+with its load, so compare ratios within one run; the fit's CPU time is printed too.
 """
 
 from __future__ import annotations
@@ -60,7 +60,9 @@ def main() -> None:
     model = ExtendedPredictor(
         n_seeds=args.seeds, n_players_fit=args.players, max_evaluations=args.evaluations
     )
+    cpu_start = time.process_time()
     t_fit, _ = timed(lambda: model.fit(features, study.human))
+    cpu_fit = time.process_time() - cpu_start
     t_pred, predicted = timed(lambda: model.predict(features))
     evaluations = sum(h["evaluations"] for h in model.fit_history_)
 
@@ -72,6 +74,7 @@ def main() -> None:
         f"({evaluations} simulations, {t_fit / evaluations * 1e3:.1f} ms each; "
         f"{t_fit / t_base:.0f} x the baseline fit)"
     )
+    print(f"extended fit CPU time (load-independent):  {cpu_fit:9.1f} s")
     print(f"extended predict ({args.seeds} x 20 000 players): {t_pred:9.2f} s")
     table = model.population_table()
     fitted = table.drop(columns=["seed", "loss", "evaluations"]).median()
