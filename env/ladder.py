@@ -6,7 +6,8 @@ ladder is a prefix of a longer one. With ``t = (i - 1) / 167`` the difficulty tr
 - colours: 3 (levels 1-8), 4 (to 40), 5 (to 110), then 6;
 - goals: one colour goal, a second from level 25; crates (hit points rising from 1 to 3)
   from level 6, more likely and more numerous with ``t``; balloons from level 15;
-- colour-goal counts ``round(U(0.8, 1.2) * (24 + 40 t) / sqrt(k))`` for k colour goals;
+- colour-goal counts ``round(U(0.8, 1.2) * (16 + 24 t) / sqrt(k))`` for k colour goals (sized
+  so that move limits land near a commercial blast game's 15-45 moves);
 - the move limit is *calibrated*: the goal-greedy policy plays the level
   ``CALIBRATION_RUNS`` times with a generous budget, and the limit is the median of the
   moves it needed times ``0.75 + 0.55 p`` (at least ``MIN_MOVES``), with the target pass
@@ -46,7 +47,7 @@ N_LEVELS = 168
 LADDER_SEED = 20211018
 SPIKE_EVERY = 12
 CALIBRATION_RUNS = 6
-CALIBRATION_BUDGET = 150
+CALIBRATION_BUDGET = 90
 MIN_MOVES = 8
 
 
@@ -83,7 +84,7 @@ def level_draft(seed: int, i: int) -> Level:
         n_colors, 2 if i >= 25 and rng.random() < 0.5 + 0.4 * t else 1, replace=False
     )
     for c in goal_colors:
-        count = round(rng.uniform(0.8, 1.2) * (24 + 40 * t) / np.sqrt(len(goal_colors)))
+        count = round(rng.uniform(0.8, 1.2) * (16 + 24 * t) / np.sqrt(len(goal_colors)))
         goals.append(Goal("color", int(count), colors[int(c)]))
     lower = rows // 2  # obstacles start in the lower half, so they are reached after a while
     if i >= 6 and rng.random() < 0.35 + 0.6 * t:
