@@ -47,7 +47,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.scipy.special import logsumexp, ndtr
+from jax.scipy.special import ndtr
 
 __all__ = [
     "DEFAULT_GRID",
@@ -103,8 +103,8 @@ class TypeGrid:
         (they make at most ``max_failures + 1`` attempts on one level).
     """
 
-    n_skill: int = 16
-    max_failures: int = 40
+    n_skill: int = 12
+    max_failures: int = 30
 
     def __post_init__(self) -> None:
         if self.n_skill < 2 or self.max_failures < 1:
@@ -147,10 +147,12 @@ def persistence_pmf(median, sd, max_failures: int, xp=jnp):
     return cum[1:] - cum[:-1]
 
 
-def _log1mexp(x):
-    """``log(1 - exp(x))`` for ``x < 0``, stable at both ends (Maechler 2012)."""
-    x = jnp.minimum(x, -1e-30)
-    return jnp.where(x > -0.6931472, jnp.log(-jnp.expm1(x)), jnp.log1p(-jnp.exp(x)))
+def _cumsum(x, axis):
+    return jax.lax.associative_scan(jnp.add, x, axis=axis)
+
+
+def _cumprod(x, axis):
+    return jax.lax.associative_scan(jnp.multiply, x, axis=axis)
 
 
 @partial(jax.jit, static_argnames="grid")
@@ -177,36 +179,34 @@ def level_rates(difficulty, params: PopulationParams, grid: TypeGrid = DEFAULT_G
     difficulty = jnp.asarray(difficulty)
     z_nodes, w_nodes = grid.skill_nodes()
     n_levels = difficulty.shape[0]
-    attempt = jnp.arange(grid.n_attempts, dtype=difficulty.dtype)  # k - 1
-    skill = params.skill_sd * jnp.asarray(z_nodes, dtype=difficulty.dtype)
+    dtype = difficulty.dtype
+    attempt = jnp.arange(grid.n_attempts, dtype=dtype)  # k - 1
+    skill = params.skill_sd * jnp.asarray(z_nodes, dtype=dtype)
     # logits[s, l, k]: attempt k+1 of a skill-s player on level l.
     logits = (
         skill[:, None, None]
         + params.learning_rate * attempt[None, None, :]
         - difficulty[None, :, None]
     ) / params.temperature
-    log_fail = jax.nn.log_sigmoid(-logits)  # log(1 - p_k)
-    log_q = jnp.cumsum(log_fail, axis=-1)  # log Q_k, inclusive: every attempt up to k failed
-    log_first = logits + log_fail + (log_q - log_fail)  # log p_k Q_{k-1}; log p = log(1-p) + z
-    inv_pass = jnp.cumsum(jnp.exp(log_first) / (attempt + 1.0), axis=-1)  # E[1/A 1{pass} | m]
-    fail_out = jnp.exp(log_q)  # P(fail out | m), entry m: m failures tolerated
-    log_pass = _log1mexp(log_q)
+    # Probability space with log-depth scans: on CPU this is several times cheaper than
+    # log-sigmoids and jnp.cumsum (a reduce-window there), and nothing underflows harmfully.
+    fail = jax.nn.sigmoid(-logits)  # 1 - p_k
+    q = _cumprod(fail, axis=-1)  # Q_k: every attempt up to k failed = P(fail out | m = k-1)
+    q_before = jnp.concatenate([jnp.ones_like(q[..., :1]), q[..., :-1]], axis=-1)  # Q_{k-1}
+    inv_pass = _cumsum((q_before - q) / (attempt + 1.0), axis=-1)  # E[1/A 1{pass} | m]
+    log_pass = jnp.log1p(-jnp.minimum(q, 1.0 - 1e-7))
     # Survivor shares: exclusive cumulative sum of log P(pass) over earlier levels.
-    log_surv = jnp.cumsum(log_pass, axis=1) - log_pass
-    log_w0 = (
-        jnp.log(jnp.asarray(w_nodes, dtype=difficulty.dtype))[:, None, None]
-        + jnp.log(
-            jnp.maximum(
-                persistence_pmf(
-                    params.persistence_median, params.persistence_sd, grid.max_failures
-                ),
-                1e-30,
-            )
-        )[None, None, :]
+    log_surv = _cumsum(log_pass, axis=1) - log_pass
+    log_surv = log_surv - jnp.max(log_surv, axis=(0, 2), keepdims=True)
+    w0 = (
+        jnp.asarray(w_nodes, dtype=dtype)[:, None, None]
+        * persistence_pmf(params.persistence_median, params.persistence_sd, grid.max_failures)[
+            None, None, :
+        ]
     )
-    log_w = log_w0 + log_surv
-    log_w = log_w - logsumexp(log_w, axis=(0, 2), keepdims=True)
-    w = jnp.exp(log_w)
+    w = w0 * jnp.exp(log_surv)
+    w = w / jnp.sum(w, axis=(0, 2), keepdims=True)
+    fail_out = q
     pass_rate = jnp.sum(w * inv_pass, axis=(0, 2))
     p_fail_out = jnp.sum(w * fail_out, axis=(0, 2))
     alpha, beta = boredom_params(params.boredom_mean, params.boredom_concentration)
