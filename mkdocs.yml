@@ -37,9 +37,33 @@ nav:
   - Getting started: getting-started.md
   - Concepts:
       - Pass and churn rates: concepts/rates.md
+      - The AI players: concepts/players.md
+      - The features: concepts/features.md
+      - The three predictors: concepts/predictors.md
+      - What the intervals mean: concepts/intervals.md
   - How-to:
-      - Bring your own tables: howto/own-data.md
+      - Bring your own telemetry and AI runs: howto/own-data.md
+      - Fit from a script: howto/fit-script.md
+      - Predict new levels with intervals: howto/predict.md
+      - Read diagnostics and fix what they flag: howto/diagnostics.md
+      - '"What if" level reordering': howto/what-if.md
+      - Playtest on a Ray cluster: howto/ray.md
+      - Train PPO: howto/train-ppo.md
+      - Add a level: howto/add-level.md
+  - Benchmark:
+      - The virtual-human benchmark: benchmark/index.md
   - Reference:
       - Table schemas: reference/tables.md
       - Command line: reference/cli.md
       - API: reference/api.md
+      - API pages:
+          - Tables and files: reference/api/tables.md
+          - Features: reference/api/features.md
+          - Predictors: reference/api/predictors.md
+          - Population models: reference/api/population.md
+          - Inference and diagnostics: reference/api/inference.md
+          - Evaluation and forecast: reference/api/evaluation.md
+          - Plots: reference/api/plots.md
+          - Virtual-human benchmark: reference/api/benchmark.md
+          - The game: reference/api/env.md
+          - The AI players: reference/api/agents.md

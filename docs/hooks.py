@@ -2,9 +2,16 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from sbi_churn.tables import SCHEMAS
 
 PLACEHOLDER = "<!-- generated:schemas -->"
+BENCHMARK_STATUS = "<!-- generated:benchmark-status -->"
+BENCHMARK_REGENERATE = "<!-- generated:benchmark-regenerate -->"
+BENCHMARK_DIR = Path(__file__).resolve().parents[1] / "sbi_churn" / "data" / "benchmark"
+README = Path(__file__).resolve().parents[1] / "README.md"
+CARD_URL = "https://github.com/sbi-churn/sbi_churn/blob/main/sbi_churn/data/benchmark/README.md"
 
 
 def _schema_table(schema) -> str:
@@ -32,9 +39,52 @@ def _schema_table(schema) -> str:
     return "\n".join(lines)
 
 
-def on_page_markdown(markdown: str, page, config, files) -> str:
-    if PLACEHOLDER not in markdown:
-        return markdown
-    return markdown.replace(
-        PLACEHOLDER, "\n\n".join(_schema_table(schema) for schema in SCHEMAS.values())
+def benchmark_status(folder: Path = BENCHMARK_DIR) -> str:
+    """What the bundled benchmark folder holds right now, in a sentence or an admonition."""
+    card = folder / "README.md"
+    if card.is_file():
+        files = sorted(p.name for p in folder.iterdir() if p.is_file() and p.name != "README.md")
+        listing = ", ".join(f"`{name}`" for name in files)
+        return (
+            f"The dataset is bundled in `sbi_churn/data/benchmark/` ({listing}). Its "
+            f"[data card]({CARD_URL}) (`sbi_churn/data/benchmark/README.md`) says how it was "
+            "made, with every setting and figure computed from the files."
+        )
+    return (
+        '!!! note "Being generated"\n'
+        "    The benchmark dataset is being generated and is not bundled in this version yet\n"
+        "    (`sbi_churn/data/benchmark/` holds no data card). The commands below regenerate it;\n"
+        "    its data card will be `sbi_churn/data/benchmark/README.md`."
     )
+
+
+def benchmark_regenerate() -> str:
+    """The data card's regeneration commands as a code block."""
+    from sbi_churn.benchmark.card import REGENERATE
+
+    return "```bash\n" + REGENERATE.rstrip("\n") + "\n```"
+
+
+def readme_block(marker: str, readme: Path = README) -> str:
+    """The fenced code block that follows ``<!-- readme:MARKER -->`` in the README."""
+    text = readme.read_text()
+    start = text.index(f"<!-- readme:{marker} -->")
+    fence = text.index("```", start)
+    end = text.index("```", text.index("\n", fence)) + 3
+    return text[fence:end]
+
+
+def on_page_markdown(markdown: str, page, config, files) -> str:
+    if PLACEHOLDER in markdown:
+        markdown = markdown.replace(
+            PLACEHOLDER, "\n\n".join(_schema_table(schema) for schema in SCHEMAS.values())
+        )
+    if BENCHMARK_STATUS in markdown:
+        markdown = markdown.replace(BENCHMARK_STATUS, benchmark_status())
+    if BENCHMARK_REGENERATE in markdown:
+        markdown = markdown.replace(BENCHMARK_REGENERATE, benchmark_regenerate())
+    for marker in ("main-command", "test-command"):
+        placeholder = f"<!-- generated:readme-{marker} -->"
+        if placeholder in markdown:
+            markdown = markdown.replace(placeholder, readme_block(marker))
+    return markdown
