@@ -35,7 +35,7 @@ levels with telemetry, ``feature`` the feature names):
 from __future__ import annotations
 
 import json
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
 from unittest import mock
@@ -160,13 +160,17 @@ class _ReplayMCMC:
 
 
 @contextmanager
-def _replaying(samples: dict, extra: dict):
+def _replaying(samples: dict, extra: dict, predictor_module: Any):
     import numpyro.infer
 
     def factory(kernel: Any = None, **settings: Any) -> _ReplayMCMC:
         return _ReplayMCMC(samples, extra, kernel, **settings)
 
-    with mock.patch.object(numpyro.infer, "MCMC", factory):
+    with ExitStack() as stack:
+        stack.enter_context(mock.patch.object(numpyro.infer, "MCMC", factory))
+        # Also where the predictor's module imported the name at its top, if it did.
+        if hasattr(predictor_module, "MCMC"):
+            stack.enter_context(mock.patch.object(predictor_module, "MCMC", factory))
         yield
 
 
@@ -191,8 +195,9 @@ def load_model(directory: str | Path) -> Any:
             f"{directory / 'model.json'}: format {meta.get('format')!r} is not the supported "
             f"format {FORMAT_VERSION}; refit with this version of sbi-churn"
         )
-    module, _, name = meta["class"].rpartition(".")
-    cls = getattr(importlib.import_module(module), name)
+    module_name, _, name = meta["class"].rpartition(".")
+    module = importlib.import_module(module_name)
+    cls = getattr(module, name)
     predictor = cls(**meta["params"])
     obj = azc.load(directory / "posterior.nc")
     post = azc.group(obj, "posterior")
@@ -207,6 +212,6 @@ def load_model(directory: str | Path) -> Any:
         }
     features = read_features(directory / "features.csv")
     human = read_human(directory / "human.csv")
-    with _replaying(samples, extra):
+    with _replaying(samples, extra, module):
         predictor.fit(features, human)
     return predictor
