@@ -127,3 +127,12 @@ def test_diagnose_and_predict_name_a_missing_posterior(tmp_path):
     args = ["predict", "--posterior", str(tmp_path), "--features", str(tmp_path / "f.csv")]
     result = CliRunner().invoke(main, [*args, "--out", str(tmp_path / "o")])
     assert result.exit_code != 0 and "not a stored model" in result.output
+
+
+def test_predict_takes_exactly_one_of_features_and_runs(tmp_path):
+    base = ["predict", "--posterior", str(tmp_path), "--out", str(tmp_path / "o")]
+    neither = CliRunner().invoke(main, base)
+    assert neither.exit_code != 0 and "exactly one of --features and --runs" in neither.output
+    (tmp_path / "runs.csv").write_text("level\n1\n")
+    no_agent = CliRunner().invoke(main, [*base, "--runs", str(tmp_path / "runs.csv")])
+    assert no_agent.exit_code != 0 and "--runs needs --agent and --set" in no_agent.output
