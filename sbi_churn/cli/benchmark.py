@@ -18,20 +18,25 @@ import click
 DEFAULT_DIR = Path(__file__).resolve().parents[1] / "data" / "benchmark"
 
 
+def _out_option(help_text: str):
+    """The benchmark folder every step reads and writes."""
+    return click.option(
+        "--out",
+        "out_dir",
+        type=click.Path(file_okay=False),
+        default=str(DEFAULT_DIR),
+        show_default=True,
+        help=help_text,
+    )
+
+
 @click.group()
 def benchmark() -> None:
     """Build the virtual-human benchmark (a benchmark, not human data)."""
 
 
 @benchmark.command()
-@click.option(
-    "--out",
-    "out_dir",
-    type=click.Path(file_okay=False),
-    default=str(DEFAULT_DIR),
-    show_default=True,
-    help="Benchmark folder; plays go to OUT/skill_plays/.",
-)
+@_out_option("Benchmark folder; plays go to OUT/skill_plays/.")
 @click.option(
     "--levels",
     "n_levels",
@@ -98,14 +103,7 @@ def curves(
 
 
 @benchmark.command()
-@click.option(
-    "--out",
-    "out_dir",
-    type=click.Path(file_okay=False),
-    default=str(DEFAULT_DIR),
-    show_default=True,
-    help="Benchmark folder holding skill_curves.csv.",
-)
+@_out_option("Benchmark folder holding skill_curves.csv.")
 @click.option(
     "--players",
     type=click.IntRange(min=1),
@@ -140,14 +138,7 @@ def cohort(out_dir: str, players: int | None, seed: int) -> None:
 
 
 @benchmark.command()
-@click.option(
-    "--out",
-    "out_dir",
-    type=click.Path(file_okay=False),
-    default=str(DEFAULT_DIR),
-    show_default=True,
-    help="Benchmark folder.",
-)
+@_out_option("Benchmark folder.")
 def card(out_dir: str) -> None:
     """Write the data card (README.md) and its pass-versus-churn figure from the files."""
     from ..benchmark.card import write_data_card
