@@ -1,0 +1,48 @@
+"""Fit the Bayesian population model from a script and print the ArviZ summary.
+
+The tables are simulated (:mod:`sbi_churn.synthetic`): a ladder of levels, PPO runs on each
+and human telemetry on all of them from the paper's player-population simulation. The script
+computes F3 features, fits the model with NUTS, and prints the posterior summary of the
+population parameters through :func:`sbi_churn.arviz_compat.summary`, which gives the same
+table on ArviZ 0.x (``InferenceData``) and 1.x (``DataTree``).
+
+    python examples/fit_posterior.py                       # a real fit (minutes)
+    python examples/fit_posterior.py --levels 12 --chains 1 --warmup 50 --draws 50 \
+        --grid-skill 6 --grid-failures 10                  # a quick look
+"""
+
+from __future__ import annotations
+
+from _settings import predictor, sampler_arguments
+
+from sbi_churn import arviz_compat as azc
+from sbi_churn.features import compute_features
+from sbi_churn.model_store import predictor_to_arviz
+from sbi_churn.population.bayes_model import GLOBAL_SITES
+from sbi_churn.synthetic import AgentSpec, simulate_study
+
+
+def main() -> None:
+    parser = sampler_arguments(__doc__.splitlines()[0])
+    parser.add_argument("--levels", type=int, default=40, help="levels in the ladder")
+    parser.add_argument("--runs", type=int, default=100, help="PPO runs per level")
+    args = parser.parse_args()
+
+    study = simulate_study(
+        args.levels,
+        agents={"ppo": AgentSpec(skill=0.5, runs=args.runs, budget_factor=4.0)},
+        n_players=5000,
+        seed=args.seed,
+    )
+    features = compute_features(study.runs, "ppo", "F3")
+    model = predictor(args).fit(features, study.human)
+
+    posterior = predictor_to_arviz(model)
+    table = azc.summary(posterior, var_names=list(GLOBAL_SITES), prob=0.9)
+    columns = ["mean", "sd", "lo", "hi", "ess_bulk", "ess_tail", "r_hat"]
+    print(f"Posterior of the population model, {len(features)} levels, 90 % intervals:")
+    print(table[columns].round(3).to_string())
+
+
+if __name__ == "__main__":
+    main()

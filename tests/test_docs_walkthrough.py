@@ -1,0 +1,96 @@
+"""A newcomer goes from the README to predictions for their own CSV tables by the docs alone.
+
+The test reads ``docs/howto/own-data.md``, takes every code block marked with
+``<!-- walkthrough -->`` in page order, and runs it in a fresh folder holding a copy of the tiny
+example tables (``examples/data/``), as the page tells the reader to: shell blocks line by line
+with ``bash``, Python blocks with this interpreter. The only change is small MCMC settings for
+``sbi-churn fit`` (options given twice: click keeps the last), so the walkthrough runs in
+minutes; the page itself shows the real defaults.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PAGE = ROOT / "docs" / "howto" / "own-data.md"
+MARK = "<!-- walkthrough -->"
+SMALL_FIT = " --chains 1 --warmup 50 --draws 50 --grid-skill 6 --grid-failures 10"
+TIMEOUT = float(os.environ.get("SBI_CHURN_EXAMPLE_TIMEOUT", "1800"))
+
+
+def walkthrough_blocks(text: str) -> list[tuple[str, str]]:
+    """``(language, code)`` of each fenced block that directly follows the marker."""
+    pattern = re.escape(MARK) + r"\s*\n```(\w+)\n(.*?)\n```"
+    return [(m.group(1), m.group(2)) for m in re.finditer(pattern, text, flags=re.S)]
+
+
+def test_walkthrough_marks_shell_and_python_blocks_in_reading_order():
+    blocks = walkthrough_blocks(PAGE.read_text())
+    assert PAGE.read_text().count(MARK) == len(blocks)
+    languages = [language for language, _ in blocks]
+    assert set(languages) == {"bash", "python"} and languages[-1] == "python"
+    commands = [line for lang, code in blocks if lang == "bash" for line in code.splitlines()]
+    assert [c.split()[1] for c in commands] == [
+        "validate",
+        "validate",
+        "features",
+        "fit",
+        "predict",
+    ]
+
+
+def test_readme_points_newcomers_to_the_docs():
+    assert "docs/" in (ROOT / "README.md").read_text()
+
+
+@pytest.mark.skipif(
+    importlib.util.find_spec("numpyro") is None
+    or importlib.util.find_spec("sbi_churn.predictors.bayesian") is None,
+    reason="the walkthrough fits the Bayesian model (numpyro)",
+)
+def test_walkthrough_commands_give_predictions_for_the_example_csvs(tmp_path):
+    (tmp_path / "examples").mkdir()
+    for name in ("runs.csv", "human.csv"):
+        (tmp_path / "examples" / "data").mkdir(exist_ok=True)
+        (tmp_path / "examples" / "data" / name).write_bytes(
+            (ROOT / "examples" / "data" / name).read_bytes()
+        )
+    env = {
+        **os.environ,
+        "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
+        "MPLBACKEND": "Agg",
+    }
+    outputs = []
+    for language, code in walkthrough_blocks(PAGE.read_text()):
+        if language == "bash":
+            steps = [
+                ["bash", "-c", line + (SMALL_FIT if line.startswith("sbi-churn fit ") else "")]
+                for line in code.splitlines()
+            ]
+        else:
+            steps = [[sys.executable, "-c", code]]
+        for step in steps:
+            result = subprocess.run(
+                step, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=TIMEOUT
+            )
+            assert result.returncode == 0, f"{step[-1]}\n{result.stdout}\n{result.stderr[-3000:]}"
+            outputs.append(result.stdout)
+
+    assert "valid runs table, 240 rows, 12 levels" in outputs[0]
+    assert "valid human table, 9 rows" in outputs[1]
+    assert (tmp_path / "features" / "features_ppo_F3.csv").is_file()
+    assert (tmp_path / "fit" / "report.md").is_file()
+    assert "(12 levels, 0 new)" in outputs[4]
+    # The last block prints the three levels without telemetry with their intervals.
+    rows = [line.split() for line in outputs[-1].splitlines()[1:]]
+    assert [int(row[0]) for row in rows] == [10, 11, 12]
+    for _, churn, lo, hi in ((r[0], *map(float, r[1:4])) for r in rows):
+        assert 0 <= lo <= churn <= hi <= 1

@@ -1,0 +1,144 @@
+"""Errors as a newcomer meets them: one line, naming what is wrong and what to do.
+
+The four situations of a first afternoon: the wrong file, a table with the wrong columns, a
+model used before it is fitted, and a command whose optional extra is not installed. Through
+the command line every message is ``Error: ...`` on exactly one line, without a traceback.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from sbi_churn import read_features, read_human, read_runs
+from sbi_churn.cli import main
+from sbi_churn.errors import MissingExtraError, NotFittedError, TableError, require
+
+DATA = Path(__file__).resolve().parents[1] / "examples" / "data"
+
+
+def cli_error(args: list[str]) -> str:
+    """Run ``sbi-churn ARGS``; assert it fails with one ``Error:`` line; return that line."""
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code != 0
+    assert result.exception is None or isinstance(result.exception, SystemExit), repr(
+        result.exception
+    )
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("Error: "), result.output
+    return lines[0]
+
+
+def test_a_missing_file_is_named_with_the_file_types_expected(tmp_path):
+    line = cli_error(["validate", str(tmp_path / "my_runs.csv")])
+    assert "my_runs.csv: no such file" in line and ".csv or .parquet" in line
+
+
+def test_an_unknown_file_type_says_which_types_are_read(tmp_path):
+    path = tmp_path / "runs.xlsx"
+    path.write_text("level\n1\n")
+    line = cli_error(["validate", str(path)])
+    assert "runs.xlsx" in line and "expected a .csv or .parquet file" in line
+
+
+def test_the_wrong_table_for_a_reader_lists_the_columns_it_needs():
+    with pytest.raises(TableError) as info:
+        read_runs(DATA / "human.csv")
+    message = str(info.value)
+    assert "\n" not in message and "human.csv" in message
+    assert "missing required columns 'agent'" in message
+    assert "expected a runs table with columns level, agent, run" in message
+
+
+def test_a_missing_column_is_named_with_the_full_contract(tmp_path):
+    runs = pd.read_csv(DATA / "runs.csv").drop(columns="passed")
+    runs.to_csv(tmp_path / "runs.csv", index=False)
+    line = cli_error(["validate", str(tmp_path / "runs.csv")])
+    assert "column 'passed': missing required column 'passed'" in line
+    assert "goals_cleared" in line  # the expected columns are all listed
+
+
+def test_a_bad_value_is_named_by_file_row_level_and_column(tmp_path):
+    human = pd.read_csv(DATA / "human.csv")
+    human.loc[2, "pass_rate"] = 1.2
+    human.to_csv(tmp_path / "human.csv", index=False)
+    with pytest.raises(TableError) as info:
+        read_human(tmp_path / "human.csv")
+    message = str(info.value)
+    assert "\n" not in message
+    assert "row 3 (level 3), column 'pass_rate'" in message and "[0, 1]" in message
+
+
+def test_a_runs_table_given_as_features_stops_at_its_first_text_column():
+    with pytest.raises(TableError) as info:
+        read_features(DATA / "runs.csv")
+    message = str(info.value)
+    assert "\n" not in message and "runs.csv" in message and "column 'agent'" in message
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "baseline.BaselinePredictor",
+        "extended.ExtendedPredictor",
+        "bayesian.BayesianPopulationPredictor",
+    ],
+)
+def test_predict_before_fit_says_to_call_fit_first(name):
+    module, cls = name.split(".")
+    if importlib.util.find_spec(f"sbi_churn.predictors.{module}") is None:
+        pytest.skip(f"sbi_churn.predictors.{module} is not in this checkout")
+    predictor = getattr(importlib.import_module(f"sbi_churn.predictors.{module}"), cls)()
+    features = pd.DataFrame({"level": [1, 2], "pass_mean": [0.5, 0.4]})
+    with pytest.raises(NotFittedError) as info:
+        predictor.predict(features)
+    message = str(info.value)
+    assert "\n" not in message
+    assert (
+        f"This {cls} is not fitted yet; call {cls}.fit(features, human) before predict()" in message
+    )
+
+
+def test_a_missing_extra_names_the_pip_command():
+    with pytest.raises(MissingExtraError) as info:
+        require("sbi_churn_no_such_package", "game", "The blast puzzle game")
+    message = str(info.value)
+    assert "\n" not in message
+    assert "install it with: pip install 'sbi-churn[game]'" in message
+
+
+def test_the_ladder_command_without_the_game_extra_says_which_extra(monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "pymunk", None)  # as if pymunk were not installed
+    line = cli_error(["ladder", "sheet", str(tmp_path / "sheet.png")])
+    assert "needs the optional package 'pymunk'" in line and "sbi-churn[game]" in line
+
+
+@pytest.mark.xfail(
+    reason="playtest imports the game without require(): reported to the lead", strict=False
+)
+def test_playtest_without_the_game_extra_says_which_extra(monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "pymunk", None)
+    line = cli_error(
+        ["playtest", "--agent", "greedy", "--levels", "1", "--out", str(tmp_path / "r.csv")]
+    )
+    assert "sbi-churn[game]" in line or "sbi-churn[agents]" in line
+
+
+def test_predict_from_a_folder_that_is_not_a_fit_says_where_fits_come_from(tmp_path):
+    line = cli_error(
+        [
+            "predict",
+            "--posterior",
+            str(tmp_path),
+            "--features",
+            str(DATA / "human.csv"),
+            "--out",
+            str(tmp_path / "out"),
+        ]
+    )
+    assert "sbi-churn fit" in line
