@@ -1,0 +1,300 @@
+"""The Bayesian player-population model as a NumPyro model function, and data simulated from it.
+
+Generative story, for a sequence of ``L`` levels with standardised features ``x_l`` (``F`` of
+them) and telemetry on a subset ``O`` of the levels::
+
+    a       ~ Normal(0, 2)                      difficulty_intercept
+    beta_f  ~ Normal(0, 1),  f = 1..F           difficulty_coef
+    sd_d    ~ HalfNormal(1)                     difficulty_sd
+    eps_l   ~ Normal(0, 1),  l = 1..L           difficulty_eps
+    skill_sd              ~ LogNormal(log 1, 0.5)
+    c       = sqrt(1 + pi skill_sd^2 / 8)
+    d_l     = c (a + x_l . beta + sd_d eps_l)   difficulty         (non-centred)
+    learning_rate         ~ LogNormal(log 0.1, 1),   g = c learning_rate
+    persistence_median    ~ LogNormal(log 5, 1)
+    persistence_sd        ~ LogNormal(log 0.8, 0.5)
+    boredom_mean          ~ Beta(1, 30)
+    boredom_concentration ~ LogNormal(log 20, 1.5)
+
+    (pass_l, churn_l) = level_rates(d, population)     the exact mean field (typegrid.py)
+
+    pass_precision  kappa_p ~ LogNormal(log 100, 1.5)
+    churn_precision kappa_c ~ LogNormal(log 300, 1.5)
+    for l in O:
+      without players:  pass_rate_obs_l  ~ Beta(pass_l kappa_p, (1 - pass_l) kappa_p)
+                        churn_rate_obs_l ~ Beta(churn_l kappa_c, (1 - churn_l) kappa_c)
+      with n_l players: churn_rate_obs_l ~ BetaBinomial(n_l, churn_l kappa_c,
+                                                         (1 - churn_l) kappa_c)  (a count)
+                        pass_rate_obs_l  ~ Beta(pass_l phi_l, (1 - pass_l) phi_l),
+                        1 / (phi_l + 1) = 1/n_l + (n_l - 1) / (n_l (kappa_p + 1)),
+
+the last being the Beta with the Beta-binomial's variance: a mean of ``1/attempts`` over
+``n_l`` players is not a count, but its noise is sampling (``1/n_l``) plus model misfit.
+
+Skill and the mean field's difficulty are in units of the attempt noise (``t = 1``). The
+sampled difficulty and learning are in *marginal* units: ``E_s[sigmoid(s - d)] ~ sigmoid(-d/c)``
+(probit approximation), so ``a + x_l . beta + sd_d eps_l`` is about the logit of the average
+player's first-attempt failure whatever ``skill_sd`` is; without ``c`` every difficulty would
+have to move with ``skill_sd``, a curved ridge NUTS crawls along.
+
+Why these priors:
+
+* ``difficulty_intercept``: Normal(0, 2) spans first-attempt pass probabilities of about
+  2 %-98 % for an average player; the data pin it down.
+* ``difficulty_coef``: features are standardised, so one unit of a coefficient is one standard
+  deviation of the feature; Normal(0, 1) allows strong effects and shrinks useless features.
+* ``difficulty_sd``: HalfNormal(1): what features cannot explain is at most of the order of the
+  whole difficulty spread; non-centred because a level's own data are weak next to the prior for
+  levels without telemetry, and they are many in a held-out fold.
+* ``skill_sd``: LogNormal(0, 0.5): players differ by about as much as one attempt's noise,
+  within a factor of 3 either way.
+* ``learning_rate``: LogNormal(log 0.1, 1): skill gained per failed attempt is small (0.01-0.7
+  within two prior sd), never negative.
+* ``persistence_median`` / ``persistence_sd``: players tolerate a few failures on a level
+  (median 5, 0.7-35 within two sd); the log-scale spread 0.3-2 keeps the discretised
+  distribution from collapsing onto one value, which would make its gradient vanish.
+* ``boredom_mean``: Beta(1, 30) has mean 3 % and 95 % of its mass below 10 %: quitting right after
+  a pass is rare, as the 0.3 %-5 % churn rates of released games show.
+* ``boredom_concentration``: LogNormal(log 20, 1.5) covers near-homogeneous boredom (large) and
+  a few easily bored players who leave early (small).
+* ``pass_precision`` / ``churn_precision``: the population model is an approximation, so its
+  misfit is learned; the prior medians (misfit sd about 0.05 on a pass rate of 0.5 and 0.008 on
+  a churn rate of 0.02) with 1.5 log-units of spread let the data decide.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+import numpyro
+import numpyro.distributions as dist
+
+from .typegrid import DEFAULT_GRID, PopulationParams, TypeGrid, level_rates
+
+__all__ = [
+    "GLOBAL_SITES",
+    "POPULATION_SITES",
+    "TRUE_PARAMS",
+    "population_model",
+    "population_params",
+    "predictive_precision",
+    "simulate_dataset",
+    "skill_scale",
+]
+
+POPULATION_SITES = (
+    "skill_sd",
+    "learning_rate",
+    "persistence_median",
+    "persistence_sd",
+    "boredom_mean",
+    "boredom_concentration",
+)
+"""The population parameters, in :class:`PopulationParams` order."""
+
+GLOBAL_SITES = (
+    "difficulty_intercept",
+    "difficulty_coef",
+    "difficulty_sd",
+    *POPULATION_SITES,
+    "pass_precision",
+    "churn_precision",
+)
+"""Every parameter that is not per level (``difficulty_coef`` has one entry per feature)."""
+
+_RATE_FLOOR = 1e-6  # keeps Beta shapes positive where the mean field is numerically 0 or 1
+
+
+def skill_scale(skill_sd):
+    """``c = sqrt(1 + pi skill_sd^2 / 8)``: the factor from marginal to per-player logit units."""
+    return (1.0 + np.pi * skill_sd**2 / 8.0) ** 0.5
+
+
+def population_params(values: dict) -> PopulationParams:
+    """:class:`PopulationParams` of the mean field from the model's sites (arrays of draws ok).
+
+    The sampled ``learning_rate`` is in marginal units like the difficulty, so the mean field
+    gets ``skill_scale(skill_sd) * learning_rate``.
+    """
+    scale = skill_scale(values["skill_sd"])
+    return PopulationParams(
+        skill_sd=values["skill_sd"],
+        learning_rate=scale * values["learning_rate"],
+        persistence_median=values["persistence_median"],
+        persistence_sd=values["persistence_sd"],
+        boredom_mean=values["boredom_mean"],
+        boredom_concentration=values["boredom_concentration"],
+    )
+
+
+def predictive_precision(precision, players):
+    """Beta precision ``phi`` with the Beta-binomial's variance for a mean over ``players``.
+
+    ``1 / (phi + 1) = 1/n + (n - 1) / (n (kappa + 1))``; without players, ``phi = kappa``.
+    """
+    if players is None:
+        return precision
+    n = players
+    v = 1.0 / n + (n - 1.0) / (n * (precision + 1.0))
+    return 1.0 / v - 1.0
+
+
+def population_model(
+    features,
+    observed_levels=None,
+    pass_rate=None,
+    churn_rate=None,
+    players=None,
+    *,
+    grid: TypeGrid = DEFAULT_GRID,
+):
+    """NumPyro model of per-level pass and churn rates (see the module docstring for the math).
+
+    Parameters
+    ----------
+    features:
+        Standardised features of every level of the sequence, shape ``(L, F)``.
+    observed_levels:
+        0-based positions of the levels with telemetry, shape ``(n_obs,)``; ``None`` means all.
+    pass_rate, churn_rate:
+        Observed rates at those levels, shape ``(n_obs,)``; ``None`` samples them (prior or
+        posterior predictive). With ``players``, ``churn_rate`` holds the *rates* and the
+        likelihood uses the count ``round(churn_rate * players)``.
+    players:
+        Players who tried each observed level, shape ``(n_obs,)``, or ``None``.
+    grid:
+        The type grid of the mean field.
+    """
+    features = jnp.asarray(features)
+    n_levels, n_features = features.shape
+    if observed_levels is None:
+        observed_levels = np.arange(n_levels)
+
+    intercept = numpyro.sample("difficulty_intercept", dist.Normal(0.0, 2.0))
+    coef = numpyro.sample("difficulty_coef", dist.Normal(0.0, 1.0).expand([n_features]).to_event(1))
+    sd_d = numpyro.sample("difficulty_sd", dist.HalfNormal(1.0))
+    with numpyro.plate("level", n_levels):
+        eps = numpyro.sample("difficulty_eps", dist.Normal(0.0, 1.0))
+    skill_sd = numpyro.sample("skill_sd", dist.LogNormal(0.0, 0.5))
+    # Marginal units: E_s[sigmoid(s - d)] ~ sigmoid(-d / c) with c = sqrt(1 + pi skill_sd^2 / 8)
+    # (the probit approximation), so scaling by c keeps a level's average pass probability
+    # fixed while skill_sd moves, which removes the banana between skill_sd and difficulty.
+    scale = skill_scale(skill_sd)
+    difficulty = numpyro.deterministic(
+        "difficulty", scale * (intercept + features @ coef + sd_d * eps)
+    )
+    learning = numpyro.sample("learning_rate", dist.LogNormal(np.log(0.1), 1.0))
+
+    population = PopulationParams(
+        skill_sd=skill_sd,
+        learning_rate=scale * learning,
+        persistence_median=numpyro.sample("persistence_median", dist.LogNormal(np.log(5.0), 1.0)),
+        persistence_sd=numpyro.sample("persistence_sd", dist.LogNormal(np.log(0.8), 0.5)),
+        boredom_mean=numpyro.sample("boredom_mean", dist.Beta(1.0, 30.0)),
+        boredom_concentration=numpyro.sample(
+            "boredom_concentration", dist.LogNormal(np.log(20.0), 1.5)
+        ),
+    )
+    rates = level_rates(difficulty, population, grid)
+    pass_mean = numpyro.deterministic("pass_rate_latent", rates["pass_rate"])
+    churn_mean = numpyro.deterministic("churn_rate_latent", rates["churn_rate"])
+
+    kappa_p = numpyro.sample("pass_precision", dist.LogNormal(np.log(100.0), 1.5))
+    kappa_c = numpyro.sample("churn_precision", dist.LogNormal(np.log(300.0), 1.5))
+    mu_p = jnp.clip(pass_mean[observed_levels], _RATE_FLOOR, 1.0 - _RATE_FLOOR)
+    mu_c = jnp.clip(churn_mean[observed_levels], _RATE_FLOOR, 1.0 - _RATE_FLOOR)
+    n_obs = len(observed_levels)
+    with numpyro.plate("observed_level", n_obs):
+        phi = predictive_precision(kappa_p, None if players is None else jnp.asarray(players))
+        numpyro.sample("pass_rate_obs", dist.Beta(mu_p * phi, (1.0 - mu_p) * phi), obs=pass_rate)
+        if players is None:
+            numpyro.sample(
+                "churn_rate_obs", dist.Beta(mu_c * kappa_c, (1.0 - mu_c) * kappa_c), obs=churn_rate
+            )
+        else:
+            n = jnp.asarray(players)
+            count = None if churn_rate is None else jnp.round(jnp.asarray(churn_rate) * n)
+            numpyro.sample(
+                "churn_rate_obs",
+                dist.BetaBinomial(mu_c * kappa_c, (1.0 - mu_c) * kappa_c, total_count=n),
+                obs=count,
+            )
+
+
+TRUE_PARAMS = {
+    "difficulty_intercept": -1.0,
+    "difficulty_sd": 0.5,
+    "skill_sd": 1.0,
+    "learning_rate": 0.1,
+    "persistence_median": 15.0,
+    "persistence_sd": 0.8,
+    "boredom_mean": 0.02,
+    "boredom_concentration": 30.0,
+    "pass_precision": 150.0,
+    "churn_precision": 500.0,
+}
+"""Default truth for :func:`simulate_dataset`: rates like a released puzzle game's."""
+
+
+def simulate_dataset(
+    n_levels: int,
+    n_features: int = 3,
+    *,
+    truth: dict | None = None,
+    players: int | None = 95_266,
+    seed: int = 0,
+    grid: TypeGrid = DEFAULT_GRID,
+):
+    """Draw Features and Human tables from :func:`population_model` with known parameters.
+
+    Features are independent standard normals; ``difficulty_coef`` defaults to a fixed
+    decreasing pattern ``(0.8, -0.5, 0.3, ...)`` and ``difficulty_eps`` is drawn. With
+    ``players``, the cohort shrinks level by level by its own simulated churn counts and the
+    Human table has a ``players`` column; without, rates come from the Beta likelihoods.
+
+    Returns ``(features, human, truth)``: DataFrames with a ``level`` column (1-based) and the
+    dict of every parameter value used, including ``difficulty_eps`` and the latent rates.
+    """
+    import pandas as pd
+
+    rng = np.random.default_rng(seed)
+    truth = {**TRUE_PARAMS, **(truth or {})}
+    pattern = np.array([0.8, -0.5, 0.3, -0.2, 0.1])
+    truth.setdefault("difficulty_coef", np.resize(pattern, n_features)[:n_features])
+    truth["difficulty_coef"] = np.asarray(truth["difficulty_coef"], dtype=float)
+    x = rng.normal(size=(n_levels, n_features))
+    truth.setdefault("difficulty_eps", rng.normal(size=n_levels))
+    scale = skill_scale(truth["skill_sd"])
+    d = scale * (
+        truth["difficulty_intercept"]
+        + x @ truth["difficulty_coef"]
+        + truth["difficulty_sd"] * np.asarray(truth["difficulty_eps"])
+    )
+    population = population_params({k: truth[k] for k in POPULATION_SITES})
+    rates = {k: np.asarray(v, dtype=float) for k, v in level_rates(d, population, grid).items()}
+    mu_p = np.clip(rates["pass_rate"], _RATE_FLOOR, 1 - _RATE_FLOOR)
+    mu_c = np.clip(rates["churn_rate"], _RATE_FLOOR, 1 - _RATE_FLOOR)
+    kp, kc = truth["pass_precision"], truth["churn_precision"]
+    human = {"level": np.arange(1, n_levels + 1)}
+    if players is None:
+        human["pass_rate"] = rng.beta(mu_p * kp, (1 - mu_p) * kp)
+        human["churn_rate"] = rng.beta(mu_c * kc, (1 - mu_c) * kc)
+    else:
+        n = np.zeros(n_levels, dtype=np.int64)
+        churned = np.zeros(n_levels, dtype=np.int64)
+        alive = players
+        for level in range(n_levels):  # the cohort's size depends on earlier churn draws
+            n[level] = alive
+            churned[level] = rng.binomial(alive, rng.beta(mu_c[level] * kc, (1 - mu_c[level]) * kc))
+            alive -= churned[level]
+        phi = predictive_precision(kp, n.astype(float))
+        human["pass_rate"] = rng.beta(mu_p * phi, (1 - mu_p) * phi)
+        human["churn_rate"] = churned / n
+        human["players"] = n
+    names = [f"x{i + 1}" for i in range(n_features)]
+    features = pd.DataFrame(x, columns=names)
+    features.insert(0, "level", np.arange(1, n_levels + 1))
+    truth.update(
+        difficulty=d, pass_rate_latent=rates["pass_rate"], churn_rate_latent=rates["churn_rate"]
+    )
+    return features, pd.DataFrame(human), truth

@@ -1,0 +1,250 @@
+"""The Bayesian population predictor: NUTS on the NumPyro population model.
+
+The model is :func:`~sbi_churn.population.bayes_model.population_model`.
+
+Fitted state (scikit-learn style, trailing underscore):
+
+``mcmc_``
+    the :class:`numpyro.infer.MCMC` object (its samples grouped by chain feed ArviZ);
+``samples_``
+    dict of posterior draws, chains flattened, each ``(n_draws, ...)``;
+``feature_mean_``, ``feature_scale_``
+    the standardisation of the features, from the fitted sequence;
+``features_fit_``
+    the fitted sequence's raw features ``(L, F)``, to recognise its levels in ``predict``;
+``observed_levels_``, ``observed_``
+    levels with telemetry and their Human rows (``pass_rate``, ``churn_rate``, ``players``).
+
+Predictions for a sequence: each level that is a level of the fitted sequence (same position and
+same features) keeps its posterior ``difficulty_eps`` draws; any other level (appended, inserted,
+or with changed features) gets fresh ``eps ~ N(0, 1)`` draws, so its interval widens by exactly
+the difficulty that features do not explain. Levels of the fitted sequence without telemetry are
+sampled in the fit with the rest; their posterior is their prior, updated only by what the
+survivors at later levels say. Intervals are posterior predictive intervals of the *observed*
+rates (likelihood noise included); the mean-field rates are the ``*_latent`` columns.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ..errors import SbiChurnError, TableError
+from .base import RatePredictor
+from .bayes_predictive import PredictiveMixin
+
+__all__ = ["BayesianPopulationPredictor", "choose_chain_method"]
+
+
+def choose_chain_method(num_chains: int, requested: str = "auto") -> str:
+    """How to run ``num_chains`` NUTS chains here.
+
+    ``"parallel"`` (one XLA host device per chain, both cores busy) needs
+    ``--xla_force_host_platform_device_count`` before JAX starts its backend; if the backend
+    is not up yet we set it, otherwise we fall back to ``"vectorized"`` (all chains in one
+    batched computation on one device), which beats ``"sequential"`` on a small machine.
+    """
+    if requested != "auto":
+        return requested
+    if num_chains == 1:
+        return "sequential"
+    import jax
+    from jax._src import xla_bridge
+
+    if not xla_bridge.backends_are_initialized():
+        flags = os.environ.get("XLA_FLAGS", "")
+        if "xla_force_host_platform_device_count" not in flags:
+            os.environ["XLA_FLAGS"] = (
+                f"{flags} --xla_force_host_platform_device_count={num_chains}".strip()
+            )
+    if jax.local_device_count() >= num_chains:
+        return "parallel"
+    return "vectorized"
+
+
+class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
+    """Posterior predictive pass and churn rates from the Bayesian population model.
+
+    Parameters
+    ----------
+    num_chains, num_warmup, num_samples:
+        NUTS chains, warm-up and kept draws per chain.
+    n_skill, max_failures:
+        The type grid (:class:`~sbi_churn.population.typegrid.TypeGrid`).
+    target_accept:
+        NUTS target acceptance probability.
+    dense_mass:
+        Adapt a dense mass matrix (the difficulty parameters are correlated a posteriori).
+    max_tree_depth:
+        NUTS tree depth cap.
+    chain_method:
+        ``"auto"`` (see :func:`choose_chain_method`), ``"parallel"``, ``"vectorized"`` or
+        ``"sequential"``.
+    seed:
+        Seed of the sampler and of the predictive draws.
+    progress_bar:
+        Show NumPyro's progress bar.
+    """
+
+    def __init__(
+        self,
+        num_chains: int = 4,
+        num_warmup: int = 1000,
+        num_samples: int = 1000,
+        n_skill: int = 12,
+        max_failures: int = 30,
+        target_accept: float = 0.85,
+        dense_mass: bool = True,
+        max_tree_depth: int = 8,
+        chain_method: str = "auto",
+        seed: int = 0,
+        progress_bar: bool = False,
+    ) -> None:
+        self.num_chains = num_chains
+        self.num_warmup = num_warmup
+        self.num_samples = num_samples
+        self.n_skill = n_skill
+        self.max_failures = max_failures
+        self.target_accept = target_accept
+        self.dense_mass = dense_mass
+        self.max_tree_depth = max_tree_depth
+        self.chain_method = chain_method
+        self.seed = seed
+        self.progress_bar = progress_bar
+
+    # -- fitting ---------------------------------------------------------------------------
+
+    def _fit(self, features: pd.DataFrame, human: pd.DataFrame) -> None:
+        import jax
+        from numpyro.infer import MCMC, NUTS, init_to_median
+
+        from ..population.bayes_model import population_model
+
+        method = choose_chain_method(self.num_chains, self.chain_method)
+        raw = features.to_numpy(dtype=float)
+        self.feature_mean_ = raw.mean(axis=0)
+        scale = raw.std(axis=0)
+        self.feature_scale_ = np.where(scale > 0, scale, 1.0)
+        self.features_fit_ = raw
+        self.observed_ = _check_rates(human)
+        self.observed_levels_ = self.observed_.index.to_numpy()
+        self.model_kwargs_ = self._model_kwargs(self._standardise(raw))
+        kernel = NUTS(
+            population_model,
+            dense_mass=self.dense_mass,
+            target_accept_prob=self.target_accept,
+            max_tree_depth=self.max_tree_depth,
+            # Prior medians (eps = 0) start every chain in the bulk; NumPyro's default, uniform
+            # on (-2, 2) in the unconstrained space, starts precisions at e^-2 and wastes warm-up.
+            init_strategy=init_to_median(num_samples=15),
+        )
+        self.mcmc_ = MCMC(
+            kernel,
+            num_warmup=self.num_warmup,
+            num_samples=self.num_samples,
+            num_chains=self.num_chains,
+            chain_method=method,
+            progress_bar=self.progress_bar,
+        )
+        self.mcmc_.run(
+            jax.random.PRNGKey(self.seed),
+            extra_fields=("diverging", "num_steps"),
+            **self.model_kwargs_,
+        )
+        self.chain_method_ = method
+        self.samples_ = {k: np.asarray(v) for k, v in self.mcmc_.get_samples().items()}
+
+    def _model_kwargs(self, x_std: np.ndarray) -> dict[str, Any]:
+        from ..population.typegrid import TypeGrid
+
+        obs = self.observed_
+        players = obs["players"].to_numpy(dtype=float) if "players" in obs else None
+        return {
+            "features": x_std,
+            "observed_levels": self.observed_levels_ - 1,
+            "pass_rate": obs["pass_rate"].to_numpy(dtype=float),
+            "churn_rate": obs["churn_rate"].to_numpy(dtype=float),
+            "players": players,
+            "grid": TypeGrid(self.n_skill, self.max_failures),
+        }
+
+    def _standardise(self, raw: np.ndarray) -> np.ndarray:
+        return (raw - self.feature_mean_) / self.feature_scale_
+
+    def log_likelihood(self) -> dict[str, np.ndarray]:
+        """Pointwise log-likelihood of the telemetry, ``(n_chains, n_draws, n_obs)`` per site.
+
+        Sites ``pass_rate_obs`` and ``churn_rate_obs`` (the latter on the count scale when the
+        Human table has ``players``), in the order of :attr:`observed_levels_`.
+        """
+        from numpyro.infer import log_likelihood
+
+        from ..population.bayes_model import population_model
+
+        self._check_fitted()
+        grouped = self.mcmc_.get_samples(group_by_chain=True)
+        values = log_likelihood(population_model, grouped, batch_ndims=2, **self.model_kwargs_)
+        return {k: np.asarray(v) for k, v in values.items()}
+
+    def diagnostics(self) -> dict[str, float]:
+        """Divergences, mean leapfrog steps per draw, worst R-hat and bulk ESS of globals."""
+        from numpyro.diagnostics import summary
+
+        from ..population.bayes_model import GLOBAL_SITES
+
+        self._check_fitted()
+        extra = self.mcmc_.get_extra_fields()
+        stats = summary(self.mcmc_.get_samples(group_by_chain=True))
+        rhat = [np.max(stats[k]["r_hat"]) for k in GLOBAL_SITES]
+        ess = [np.min(stats[k]["n_eff"]) for k in GLOBAL_SITES]
+        return {
+            "divergences": int(np.sum(extra["diverging"])),
+            "mean_steps": float(np.mean(extra["num_steps"])),
+            "max_rhat": float(np.max(rhat)),
+            "min_bulk_ess": float(np.min(ess)),
+        }
+
+
+def _check_rates(human: pd.DataFrame) -> pd.DataFrame:
+    """Human rows the likelihood can score; rates of exactly 0 or 1 need ``players``."""
+    columns = ["pass_rate", "churn_rate"]
+    has_players = "players" in human and human["players"].notna().all()
+    if "players" in human and not has_players:
+        level = int(human.index[human["players"].isna()][0])
+        raise TableError(
+            "players is missing for some levels",
+            source="human",
+            level=level,
+            column="players",
+            expected="a player count for every level, or no players column",
+        )
+    if has_players:
+        columns.append("players")
+        bad = human["players"] < 1
+        if bad.any():
+            raise TableError(
+                f"players is {human.loc[bad, 'players'].iloc[0]}",
+                source="human",
+                level=int(human.index[bad][0]),
+                column="players",
+                expected="at least one player per level with telemetry",
+            )
+    for column in ("pass_rate",) if has_players else ("pass_rate", "churn_rate"):
+        edge = (human[column] <= 0) | (human[column] >= 1)
+        if edge.any():
+            level = int(human.index[edge][0])
+            raise TableError(
+                f"{column} is exactly {human.loc[level, column]:g}, which a Beta likelihood "
+                "cannot score",
+                source="human",
+                level=level,
+                column=column,
+                expected="rates strictly inside (0, 1); give a players column to use a "
+                "Beta-binomial churn likelihood",
+            )
+    if len(human) < 2:
+        raise SbiChurnError("the Bayesian model needs telemetry for at least two levels")
+    return human[columns].astype(float)
