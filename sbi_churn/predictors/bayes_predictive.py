@@ -7,6 +7,7 @@ posterior allows. Shapes: draws are ``(n_chains, n_per_chain, n_levels)`` inside
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -56,10 +57,8 @@ class PredictiveMixin:
 
     def _latent(self, raw: np.ndarray, eps: np.ndarray, index: np.ndarray) -> dict:
         """Mean-field rates per draw for features ``raw`` ``(L, F)`` and residuals ``eps``."""
-        import jax
-
         from ..population.bayes_model import POPULATION_SITES, population_params, skill_scale
-        from ..population.typegrid import PopulationParams, TypeGrid, level_rates
+        from ..population.typegrid import PopulationParams, TypeGrid
 
         s = {k: v[index] for k, v in self.samples_.items()}
         x = self._standardise(raw)
@@ -68,8 +67,7 @@ class PredictiveMixin:
             + s["difficulty_coef"] @ x.T
             + s["difficulty_sd"][..., None] * eps
         )
-        grid = TypeGrid(self.n_skill, self.max_failures)
-        batched = jax.jit(jax.vmap(lambda dd, pp: level_rates(dd, pp, grid)))
+        batched = _batched_rates(TypeGrid(self.n_skill, self.max_failures))
         flat_d = d.reshape(-1, d.shape[-1]).astype(np.float32)
         mean_field = population_params({k: s[k].reshape(-1) for k in POPULATION_SITES})
         params = [np.asarray(p, dtype=np.float32) for p in mean_field[:-1]]
@@ -251,6 +249,16 @@ class PredictiveMixin:
 
     def _raw(self, features: pd.DataFrame) -> np.ndarray:
         return self._features_table(features).to_numpy(dtype=float)
+
+
+@lru_cache(maxsize=8)
+def _batched_rates(grid):
+    """The mean field vmapped over draws and compiled once per grid."""
+    import jax
+
+    from ..population.typegrid import level_rates
+
+    return jax.jit(jax.vmap(lambda d, params: level_rates(d, params, grid)))
 
 
 def _quantiles(draws: np.ndarray, interval: float) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,181 @@
+"""The Bayesian population predictor: interface, predictive draws, what-if, recovery, errors.
+
+One small fit (simulated from the model itself) serves every test in this module, so the file
+stays within a couple of minutes; heavier recovery checks are in test_bayesian_recovery.py.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats
+
+from sbi_churn.errors import NotFittedError, SbiChurnError, TableError
+from sbi_churn.population.bayes_model import GLOBAL_SITES, simulate_dataset
+from sbi_churn.population.typegrid import TypeGrid
+from sbi_churn.predictors.bayesian import BayesianPopulationPredictor
+
+GRID = TypeGrid(n_skill=6, max_failures=12)
+N_LEVELS, HELD_OUT = 30, (5, 12, 19, 26, 30)
+
+
+def _small_model(**kwargs) -> BayesianPopulationPredictor:
+    options = dict(
+        num_chains=2,
+        num_warmup=200,
+        num_samples=200,
+        n_skill=GRID.n_skill,
+        max_failures=GRID.max_failures,
+        seed=1,
+    )
+    options.update(kwargs)
+    return BayesianPopulationPredictor(**options)
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    features, human, truth = simulate_dataset(N_LEVELS, 2, seed=11, grid=GRID)
+    train = human[~human.level.isin(HELD_OUT)]
+    model = _small_model().fit(features, train)
+    return model, features, human, truth
+
+
+def test_predict_returns_ordered_intervals_for_every_level(fitted):
+    model, features, _, _ = fitted
+    table = model.predict(features, interval=0.9)
+    assert list(table.index) == list(range(1, N_LEVELS + 1))
+    for name in ("pass_rate", "churn_rate"):
+        assert np.all(table[f"{name}_lo"] <= table[name])
+        assert np.all(table[name] <= table[f"{name}_hi"])
+        assert np.all((table[f"{name}_lo"] >= 0) & (table[f"{name}_hi"] <= 1))
+    narrow = model.predict(features, interval=0.5)
+    assert np.all(
+        narrow.pass_rate_hi - narrow.pass_rate_lo <= table.pass_rate_hi - table.pass_rate_lo
+    )
+
+
+def test_return_draws_gives_draw_by_level_arrays(fitted):
+    model, features, _, _ = fitted
+    table, draws = model.predict(features, return_draws=True)
+    assert set(draws) == {"pass_rate", "churn_rate"}
+    assert draws["pass_rate"].shape == (model.num_chains * model.num_samples, N_LEVELS)
+    np.testing.assert_allclose(draws["churn_rate"].mean(axis=0), table.churn_rate)
+
+
+def test_appended_level_draws_its_residual_from_the_prior_and_is_wider(fitted):
+    model, features, _, _ = fitted
+    extra = pd.DataFrame({"level": [N_LEVELS + 1], "x1": [0.0], "x2": [0.0]})
+    longer = pd.concat([features, extra], ignore_index=True)
+    table = model.predict(longer)
+    width = table.pass_rate_hi - table.pass_rate_lo
+    observed = [lv for lv in range(1, N_LEVELS + 1) if lv not in HELD_OUT]
+    assert len(table) == N_LEVELS + 1
+    assert width.iloc[-1] > width.loc[observed].median()
+
+
+def test_held_out_levels_are_covered_by_90_percent_predictive_intervals(fitted):
+    model, features, human, _ = fitted
+    table = model.predict(features, interval=0.9).loc[list(HELD_OUT)]
+    obs = human.set_index("level").loc[list(HELD_OUT)]
+    hits = np.r_[
+        (obs.pass_rate >= table.pass_rate_lo) & (obs.pass_rate <= table.pass_rate_hi),
+        (obs.churn_rate >= table.churn_rate_lo) & (obs.churn_rate <= table.churn_rate_hi),
+    ]
+    # 10 intervals, each covering with probability 0.9 if calibrated: fewer than 6 hits has
+    # probability below 0.2 % under Binomial(10, 0.9).
+    assert hits.sum() >= 6
+    assert stats.binom.cdf(5, hits.size, 0.9) < 0.002
+
+
+def test_global_parameters_are_recovered_within_90_percent_intervals(fitted):
+    model, _, _, truth = fitted
+    misses = []
+    for name in GLOBAL_SITES:
+        draws = model.samples_[name].reshape(len(model.samples_[name]), -1)
+        lo, hi = np.quantile(draws, [0.05, 0.95], axis=0)
+        true = np.atleast_1d(truth[name])
+        misses += [f"{name}[{i}]" for i in range(true.size) if not lo[i] <= true[i] <= hi[i]]
+    n_params = sum(np.atleast_1d(truth[name]).size for name in GLOBAL_SITES)
+    # Each interval misses with probability 0.1 when calibrated; allow the 99th percentile of
+    # Binomial(n_params, 0.1) misses (the intervals are not independent, so this is lenient).
+    allowed = int(stats.binom.ppf(0.99, n_params, 0.1))
+    assert len(misses) <= allowed, f"missed {misses}"
+
+
+def test_retention_curve_decreases_and_brackets_its_mean(fitted):
+    model, features, _, _ = fitted
+    curve = model.retention_curve(features)
+    assert np.all(np.diff(curve.retention.to_numpy()) < 0)
+    assert np.all((curve.retention_lo <= curve.retention) & (curve.retention <= curve.retention_hi))
+
+
+def test_what_if_edits_rebuild_the_sequence_and_a_hard_insert_costs_players(fitted):
+    model, features, _, _ = fitted
+    hard = {"x1": 4.0, "x2": -4.0}  # difficulty rises with x1 and falls with x2 in the truth
+    table = model.what_if(
+        features, [{"remove": 3}, {"insert": hard, "after": 10}, {"reorder": [2, 1, *range(4, 31)]}]
+    )
+    assert len(table) == N_LEVELS
+    assert list(table.source_level.iloc[:3]) == [2, 1, 4]
+    inserted = table.index[table.source_level == 0]
+    assert list(inserted) == [10]  # after level 10, which sits at position 9 once 3 is removed
+    # Survivors of a very hard level are the skilled and persistent: churn falls downstream.
+    assert table.loc[11:, "churn_change"].mean() < 0
+    mean, lo, hi = table.attrs["final_retention_change"]
+    assert lo <= mean <= hi and hi < 0
+    changed = model.what_if(features, [{"set_features": {"x1": 4.0}, "level": 7}])
+    assert changed.loc[7, "churn_change"] > 0 and changed.loc[7, "edited"]
+
+
+def test_what_if_rejects_unknown_edits_and_missing_levels(fitted):
+    model, features, _, _ = fitted
+    with pytest.raises(SbiChurnError, match="unknown edit"):
+        model.what_if(features, [{"swap": 1}])
+    with pytest.raises(SbiChurnError, match="level 99"):
+        model.what_if(features, [{"remove": 99}])
+    with pytest.raises(SbiChurnError, match="every feature"):
+        model.what_if(features, [{"insert": {"x1": 0.0}, "after": 1}])
+
+
+def test_posterior_predictive_and_log_likelihood_have_chain_draw_shapes(fitted):
+    model, _, _human, _ = fitted
+    pp = model.posterior_predictive()
+    shape = (model.num_chains, model.num_samples, N_LEVELS)
+    assert {k: v.shape for k, v in pp.items()} == dict.fromkeys(
+        ("pass_rate_obs", "churn_rate_obs", "pass_rate_latent", "churn_rate_latent"), shape
+    )
+    ll = model.log_likelihood()
+    n_obs = N_LEVELS - len(HELD_OUT)
+    assert {k: v.shape for k, v in ll.items()} == dict.fromkeys(
+        ("pass_rate_obs", "churn_rate_obs"), (model.num_chains, model.num_samples, n_obs)
+    )
+    assert all(np.all(np.isfinite(v)) for v in ll.values())
+    diag = model.diagnostics()
+    assert set(diag) == {"divergences", "mean_steps", "max_rhat", "min_bulk_ess"}
+
+
+def test_predict_before_fit_raises_not_fitted():
+    features, _, _ = simulate_dataset(5, 2, seed=0, grid=GRID)
+    with pytest.raises(NotFittedError):
+        _small_model().predict(features)
+
+
+def test_rates_of_exactly_zero_without_players_are_refused_with_a_table_error():
+    features, human, _ = simulate_dataset(6, 2, seed=0, grid=GRID, players=None)
+    human.loc[2, "churn_rate"] = 0.0
+    with pytest.raises(TableError, match="players"):
+        _small_model().fit(features, human)
+
+
+def test_human_levels_outside_the_feature_sequence_are_refused():
+    features, human, _ = simulate_dataset(6, 2, seed=0, grid=GRID)
+    human.loc[5, "level"] = 9
+    with pytest.raises(TableError, match="level 9"):
+        _small_model().fit(features, human)
+
+
+def test_bad_interval_is_refused(fitted):
+    model, features, _, _ = fitted
+    with pytest.raises(SbiChurnError, match="interval"):
+        model.predict(features, interval=1.5)
