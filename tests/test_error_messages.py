@@ -8,6 +8,7 @@ the command line every message is ``Error: ...`` on exactly one line, without a 
 from __future__ import annotations
 
 import importlib.util
+import subprocess
 import sys
 from pathlib import Path
 
@@ -112,21 +113,52 @@ def test_a_missing_extra_names_the_pip_command():
     assert "install it with: pip install 'sbi-churn[game]'" in message
 
 
-def test_the_ladder_command_without_the_game_extra_says_which_extra(monkeypatch, tmp_path):
-    monkeypatch.setitem(sys.modules, "pymunk", None)  # as if pymunk were not installed
-    line = cli_error(["ladder", "sheet", str(tmp_path / "sheet.png")])
-    assert "needs the optional package 'pymunk'" in line and "sbi-churn[game]" in line
-
-
-@pytest.mark.xfail(
-    reason="playtest imports the game without require(): reported to the lead", strict=False
+# Each command runs in a fresh interpreter where the extras' packages cannot be imported
+# (``sys.modules[name] = None``), so modules a test session imported earlier do not hide the
+# problem. Commands marked xfail print a traceback today: reported to the lead.
+_NO_EXTRAS = (
+    "import sys\n"
+    "for name in ('pymunk', 'gymnasium', 'torch', 'ray'):\n"
+    "    sys.modules[name] = None\n"
+    "from sbi_churn.cli import main\n"
+    "main(sys.argv[1:], prog_name='sbi-churn')\n"
 )
-def test_playtest_without_the_game_extra_says_which_extra(monkeypatch, tmp_path):
-    monkeypatch.setitem(sys.modules, "pymunk", None)
-    line = cli_error(
-        ["playtest", "--agent", "greedy", "--levels", "1", "--out", str(tmp_path / "r.csv")]
+_REPORTED = pytest.mark.xfail(
+    reason="imports the extra without sbi_churn.errors.require(): reported", strict=False
+)
+
+
+@pytest.mark.parametrize(
+    ("args", "extras"),
+    [
+        (["ladder", "sheet", "sheet.png"], ("game",)),
+        pytest.param(
+            ["playtest", "--agent", "greedy", "--levels", "1", "--out", "r.csv"],
+            ("game", "agents"),
+            marks=_REPORTED,
+        ),
+        pytest.param(["train-ppo", "--out", "ckpt"], ("agents",), marks=_REPORTED),
+        pytest.param(
+            ["table2", "--checkpoint", ".", "--out", "t2"], ("game", "agents"), marks=_REPORTED
+        ),
+        pytest.param(
+            ["benchmark", "curves", "--out", "bench", "--levels", "1"], ("game",), marks=_REPORTED
+        ),
+    ],
+    ids=["ladder", "playtest", "train-ppo", "table2", "benchmark-curves"],
+)
+def test_a_command_without_its_extra_says_which_extra_to_install(args, extras, tmp_path):
+    result = subprocess.run(
+        [sys.executable, "-c", _NO_EXTRAS, *args],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
-    assert "sbi-churn[game]" in line or "sbi-churn[agents]" in line
+    assert result.returncode == 1
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("Error: "), result.stderr[-2000:]
+    assert any(f"pip install 'sbi-churn[{extra}]'" in lines[0] for extra in extras)
 
 
 def test_predict_from_a_folder_that_is_not_a_fit_says_where_fits_come_from(tmp_path):
