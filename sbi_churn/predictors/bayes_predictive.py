@@ -267,7 +267,11 @@ def _quantiles(draws: np.ndarray, interval: float) -> tuple[np.ndarray, np.ndarr
         raise SbiChurnError(f"interval must be a probability in (0, 1), not {interval!r}")
     flat = draws.reshape(-1, draws.shape[-1])
     tail = (1 - interval) / 2
-    lo, hi = np.nanquantile(flat, [tail, 1 - tail], axis=0)
+    lo = np.full(flat.shape[1], np.nan)
+    hi = lo.copy()
+    some = ~np.all(np.isnan(flat), axis=0)  # all-NaN columns (inserted levels' change) stay NaN
+    if some.any():
+        lo[some], hi[some] = np.nanquantile(flat[:, some], [tail, 1 - tail], axis=0)
     return lo, hi
 
 
