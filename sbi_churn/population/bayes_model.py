@@ -44,8 +44,9 @@ Why these priors:
 * ``difficulty_coef``: features are standardised, so one unit of a coefficient is one standard
   deviation of the feature; Normal(0, 1) allows strong effects and shrinks useless features.
 * ``difficulty_sd``: HalfNormal(1): what features cannot explain is at most of the order of the
-  whole difficulty spread; non-centred because a level's own data are weak next to the prior for
-  levels without telemetry, and they are many in a held-out fold.
+  whole difficulty spread. Non-centred: exact geometry for the levels without telemetry (many
+  in a held-out fold, where ``eps`` is its prior); for levels with strong telemetry ``eps`` is
+  linearly tied to ``a`` and ``beta``, which the dense mass matrix of the sampler absorbs.
 * ``skill_sd``: LogNormal(0, 0.5): players differ by about as much as one attempt's noise,
   within a factor of 3 either way.
 * ``learning_rate``: LogNormal(log 0.1, 1): skill gained per failed attempt is small (0.01-0.7
