@@ -144,3 +144,24 @@ def test_config_defaults_are_the_papers():
     assert (c.learning_rate, c.gamma, c.gae_lambda, c.clip) == (3e-4, 0.99, 0.95, 0.2)
     assert (c.entropy_coef, c.curiosity_strength, c.n_envs) == (0.005, 0.02, 10)
     assert EnvSpec().move_budget_multiplier == 4.0
+
+
+def test_the_committed_ladder_policy_loads_and_taps_only_valid_targets():
+    pytest.importorskip("pymunk")
+    from pathlib import Path
+
+    import sbi_churn.agents as agents
+    from sbi_churn.agents.players import AgentSpec, make_game, observe
+
+    folder = Path(agents.__file__).parent / "checkpoints" / "ppo_ladder"
+    policy = PPOPolicy(folder)
+    spec = AgentSpec("ppo", checkpoint=str(folder))
+    game = make_game(spec, level=3, seed=0, fidelity="planning")
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        if game.done:
+            break
+        mask = game.action_mask()
+        action = policy.act(observe(spec, game, policy.obs_mode), mask, rng)
+        assert mask[action]
+        game.step(action)
