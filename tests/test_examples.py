@@ -87,7 +87,7 @@ def test_predict_new_levels_gives_wider_intervals_to_new_levels(tmp_path, jax_ca
     for row in table:
         churn, lo, hi, pass_rate, truth = map(float, row[1:6])
         assert 0 <= lo <= churn <= hi <= 1 and 0 <= pass_rate <= 1 and 0 <= truth <= 1
-    widths = re.search(r"released levels ([\d.]+), new levels ([\d.]+)", out)
+    widths = re.search(r"released levels (\d+\.\d+), new levels (\d+\.\d+)", out)
     # A new level adds the difficulty residual's prior (difficulty_sd * eps) to everything a
     # released level's interval has, so its interval is wider.
     assert float(widths.group(2)) > float(widths.group(1))
