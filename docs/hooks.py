@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from sbi_churn.tables import SCHEMAS
@@ -10,7 +11,10 @@ PLACEHOLDER = "<!-- generated:schemas -->"
 BENCHMARK_STATUS = "<!-- generated:benchmark-status -->"
 BENCHMARK_REGENERATE = "<!-- generated:benchmark-regenerate -->"
 BENCHMARK_DIR = Path(__file__).resolve().parents[1] / "sbi_churn" / "data" / "benchmark"
-README = Path(__file__).resolve().parents[1] / "README.md"
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+#: ``::: module`` directives of mkdocstrings, with their indented options block.
+AUTODOC = re.compile(r"^::: (?P<module>[\w.]+)\n(?P<options>(?:[ \t]+.*\n)*)", re.M)
 CARD_URL = "https://github.com/sbi-churn/sbi_churn/blob/main/sbi_churn/data/benchmark/README.md"
 
 
@@ -74,6 +78,36 @@ def readme_block(marker: str, readme: Path = README) -> str:
     return text[fence:end]
 
 
+def module_source(module: str, root: Path = ROOT) -> Path | None:
+    """The source file of a documented module in this checkout, or None if it is not there.
+
+    ``env`` and ``agents`` are the top-level folders that install as ``sbi_churn.env`` and
+    ``sbi_churn.agents``.
+    """
+    parts = module.split(".")
+    base = root.joinpath(*parts)
+    for candidate in (base.with_suffix(".py"), base / "__init__.py"):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def drop_absent_modules(markdown: str) -> str:
+    """Replace autodoc directives of modules missing from this checkout with a note.
+
+    Parts of the package land at different times; a page should say which module is not in
+    this checkout rather than fail the strict build.
+    """
+
+    def replace(match: re.Match) -> str:
+        module = match.group("module")
+        if module_source(module) is not None:
+            return match.group(0)
+        return f'!!! note "`{module}`"\n    This module is not in this version yet.\n'
+
+    return AUTODOC.sub(replace, markdown)
+
+
 def on_page_markdown(markdown: str, page, config, files) -> str:
     if PLACEHOLDER in markdown:
         markdown = markdown.replace(
@@ -83,6 +117,8 @@ def on_page_markdown(markdown: str, page, config, files) -> str:
         markdown = markdown.replace(BENCHMARK_STATUS, benchmark_status())
     if BENCHMARK_REGENERATE in markdown:
         markdown = markdown.replace(BENCHMARK_REGENERATE, benchmark_regenerate())
+    if "\n::: " in markdown or markdown.startswith("::: "):
+        markdown = drop_absent_modules(markdown)
     for marker in ("main-command", "test-command"):
         placeholder = f"<!-- generated:readme-{marker} -->"
         if placeholder in markdown:
