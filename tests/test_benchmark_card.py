@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pandas as pd
+import pytest
 from click.testing import CliRunner
 
 from sbi_churn.benchmark.cohort import SkillCurves
@@ -42,3 +43,14 @@ def test_cohort_without_curves_is_a_clear_error(tmp_path):
     result = CliRunner().invoke(main, ["benchmark", "cohort", "--out", str(tmp_path)])
     assert result.exit_code == 1
     assert "run `sbi-churn benchmark curves` first" in result.output
+
+
+def test_curves_refuse_to_resume_with_other_settings(tmp_path):
+    from sbi_churn.cli.benchmark import _check_resume_settings
+    from sbi_churn.errors import SbiChurnError
+
+    path = tmp_path / "skill_curves_settings.json"
+    _check_resume_settings(path, {"episodes": 20, "skills": (0.0, 1.0)})
+    _check_resume_settings(path, {"episodes": 20, "skills": (0.0, 1.0)})  # same: resumes
+    with pytest.raises(SbiChurnError, match="episodes differ"):
+        _check_resume_settings(path, {"episodes": 8, "skills": (0.0, 1.0)})

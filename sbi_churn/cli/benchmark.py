@@ -90,12 +90,12 @@ def curves(
         seed=seed,
     )
     out = Path(out_dir)
+    _check_resume_settings(out / "skill_curves_settings.json", settings.to_dict())
     plays = estimate_skill_curves(
         ladder()[:n_levels], out / "skill_plays", settings, workers=workers
     )
     skill_curves = curves_from_plays(plays)
     _write_curves(skill_curves, out / "skill_curves.csv")
-    (out / "skill_curves_settings.json").write_text(json.dumps(settings.to_dict(), indent=2))
     click.echo(
         f"{out / 'skill_curves.csv'}: {skill_curves.n_levels} levels x "
         f"{skill_curves.skill_grid.size} skills from {len(plays)} episodes."
@@ -144,6 +144,24 @@ def card(out_dir: str) -> None:
     from ..benchmark.card import write_data_card
 
     click.echo(f"{write_data_card(out_dir)}: data card written.")
+
+
+def _check_resume_settings(path: Path, settings: dict) -> None:
+    """Record the Monte-Carlo settings before playing; refuse to resume with other ones."""
+    from ..errors import SbiChurnError
+
+    settings = json.loads(json.dumps(settings))  # tuples -> lists, as stored
+    if path.is_file():
+        stored = json.loads(path.read_text())
+        if stored != settings:
+            changed = sorted(k for k in settings if stored.get(k) != settings[k])
+            raise SbiChurnError(
+                f"{path}: the plays there were made with other settings ({', '.join(changed)} "
+                "differ); resume with the stored settings or choose another --out."
+            )
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(settings, indent=2))
 
 
 def _write_curves(curves, path: Path) -> None:
