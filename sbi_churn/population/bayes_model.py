@@ -217,7 +217,10 @@ def population_model(
             count = None if churn_rate is None else jnp.round(jnp.asarray(churn_rate) * n)
             numpyro.sample(
                 "churn_rate_obs",
-                dist.BetaBinomial(mu_c * kappa_c, (1.0 - mu_c) * kappa_c, total_count=n),
+                # Integer trials: the Beta-binomial's sampler (predictive draws) needs them.
+                dist.BetaBinomial(
+                    mu_c * kappa_c, (1.0 - mu_c) * kappa_c, total_count=n.astype(jnp.int32)
+                ),
                 obs=count,
             )
 
