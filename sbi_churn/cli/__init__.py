@@ -18,6 +18,11 @@ __all__ = ["SUBCOMMANDS", "main"]
 
 #: subcommand name -> ("module under sbi_churn.cli", "click command attribute", "one-line help")
 SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
+    "forecast": (
+        "forecast",
+        "forecast",
+        "The main job: fit on released levels, forecast new ones with intervals, report.",
+    ),
     "validate": (
         "validate",
         "validate",

@@ -1,0 +1,234 @@
+"""``sbi-churn forecast``: the main job — fit on released levels, forecast new ones, report."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import click
+
+BUNDLED = Path(__file__).resolve().parents[1] / "data" / "benchmark"
+
+
+@click.command()
+@click.option(
+    "--runs",
+    "runs_paths",
+    multiple=True,
+    type=click.Path(dir_okay=False),
+    help="Runs table(s) (CSV/Parquet). Default: the bundled benchmark's runs_*.",
+)
+@click.option(
+    "--human",
+    "human_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Human table. Default: the bundled benchmark's human.csv.",
+)
+@click.option(
+    "--agent",
+    default="mcts-drl-myopic",
+    show_default=True,
+    help="Whose runs give the features (MCTS agents take F3P's best-run features "
+    "from the ppo runs).",
+)
+@click.option(
+    "--feature-set",
+    type=click.Choice(["F16", "F20", "F3", "F3P"]),
+    default="F3P",
+    show_default=True,
+)
+@click.option(
+    "--last-fit-level",
+    type=click.IntRange(min=1),
+    default=134,
+    show_default=True,
+    help="Fit on telemetry up to this level; forecast and check the later ones.",
+)
+@click.option(
+    "--interval",
+    type=click.FloatRange(0, 1, min_open=True, max_open=True),
+    default=0.9,
+    show_default=True,
+    help="Credible-interval probability.",
+)
+@click.option("--chains", type=click.IntRange(min=1), default=4, show_default=True)
+@click.option("--warmup", type=click.IntRange(min=1), default=500, show_default=True)
+@click.option("--draws", type=click.IntRange(min=1), default=500, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option(
+    "--compare",
+    default="baseline,extended",
+    show_default=True,
+    help="The paper's predictors to fit on the same split, comma-separated ('none': none).",
+)
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False),
+    default="forecast-output",
+    show_default=True,
+    help="Output folder.",
+)
+def forecast(
+    runs_paths,
+    human_path,
+    agent,
+    feature_set,
+    last_fit_level,
+    interval,
+    chains,
+    warmup,
+    draws,
+    seed,
+    compare,
+    out,
+) -> None:
+    """Fit the Bayesian population model on levels up to --last-fit-level and forecast the rest.
+
+    On the bundled virtual-human benchmark by default: F3P features of DRL-Myopic MCTS with the
+    PPO runs' best-run features, fitted on levels 1-134, levels 135-168 forecast as if new and
+    checked against their held-back telemetry. Writes predictions with intervals, scores beside
+    the paper's baseline and extended predictors, diagnostics in plain words, plots and
+    report.md to OUT.
+    """
+    import pandas as pd
+    from tqdm.auto import tqdm
+
+    from ..diagnostics import diagnose
+    from ..errors import SbiChurnError
+    from ..features import compute_features
+    from ..forecast import forecast_new_levels
+    from ..io import read_human, read_runs, write_table
+    from ..model_store import predictor_to_arviz, save_model
+    from ..plots.forecast import plot_forecast
+    from ..predictors.bayesian import BayesianPopulationPredictor
+    from ._posterior_report import (
+        model_parameters,
+        write_diagnostics,
+        write_plots,
+        write_report,
+    )
+
+    start = time.perf_counter()
+    out_dir = Path(out)
+    others = _comparison_predictors(compare)
+    if not runs_paths:
+        runs_paths = tuple(str(p) for p in sorted(BUNDLED.glob("runs_*.parquet")))
+        if not runs_paths:
+            raise SbiChurnError(f"{BUNDLED}: no bundled Runs tables; pass --runs.")
+    human_path = human_path or str(BUNDLED / "human.csv")
+    steps = tqdm(total=4, desc="forecast", unit="step", disable=None)
+    steps.set_postfix_str("features")
+    runs = pd.concat([read_runs(p) for p in runs_paths], ignore_index=True)
+    human = read_human(human_path)
+    features = compute_features(runs, agent, feature_set, n_levels=int(runs["level"].max()))
+    steps.update()
+    steps.set_postfix_str(
+        f"fitting ({chains} chains x {warmup}+{draws})" + "".join(f", {name}" for name in others)
+    )
+    bayesian = BayesianPopulationPredictor(
+        num_chains=chains, num_warmup=warmup, num_samples=draws, seed=seed
+    )
+    result = forecast_new_levels(
+        features,
+        human,
+        last_fit_level=last_fit_level,
+        interval=interval,
+        bayesian=bayesian,
+        compare=others,
+    )
+    steps.update()
+    steps.set_postfix_str("diagnostics")
+    posterior = predictor_to_arviz(result.bayesian)
+    save_model(result.bayesian, out_dir, arviz_obj=posterior)
+    report = diagnose(posterior, var_names=model_parameters(posterior))
+    write_diagnostics(report, out_dir)
+    steps.update()
+    steps.set_postfix_str("tables and plots")
+    write_table(features, out_dir / "features.csv")
+    write_table(result.predictions.reset_index(), out_dir / "predictions.csv")
+    write_table(result.scores.reset_index(), out_dir / "scores.csv")
+    retention = result.bayesian.retention_curve(features, interval=interval)
+    write_table(retention.reset_index(), out_dir / "retention.csv")
+    plots = write_plots(posterior, retention, out_dir)
+    plot_forecast(result.predictions, out_dir / "forecast.png", last_fit_level=last_fit_level)
+    steps.update()
+    steps.close()
+
+    scores_md = _scores_markdown(result.scores, interval)
+    held = result.predictions[result.predictions["role"] == "held back"]
+    wall = time.perf_counter() - start
+    write_report(
+        out_dir,
+        title="Forecast of new levels",
+        lines=[
+            f"Features: {feature_set} of `{agent}` from {', '.join(f'`{p}`' for p in runs_paths)}."
+            f" Telemetry: `{human_path}`.",
+            f"Fitted on the telemetry of levels <= {last_fit_level}; levels "
+            f"{int(held.index.min())}-{int(held.index.max())} ({len(held)} with telemetry) "
+            f"forecast as if new and checked against their held-back telemetry. "
+            f"NUTS {chains} chains x ({warmup} warm-up + {draws} draws), seed {seed}; "
+            f"{interval:.0%} credible intervals. Wall time {wall:.0f} s.",
+            "",
+            "![forecast](forecast.png)",
+            "",
+            "Scores on the held-back levels (coverage: share inside the interval):",
+            "",
+            scores_md,
+        ],
+        files={
+            "forecast figure": "forecast.png",
+            "predictions with intervals and held-back truth": "predictions.csv",
+            "scores": "scores.csv",
+            "retention curve with intervals (table)": "retention.csv",
+            "features used": "features.csv",
+            "posterior (netCDF, ArviZ)": "posterior.nc",
+            "stored model for `sbi-churn predict`": "model.json",
+            "diagnostics": "diagnostics.md",
+            **plots,
+        },
+        report=report,
+    )
+    click.echo(
+        f"\nForecast of levels {int(held.index.min())}-{int(held.index.max())} "
+        f"(fitted on levels <= {last_fit_level}), held-back scores:\n"
+    )
+    click.echo(scores_md)
+    for warning in report.warnings:
+        click.secho(f"Warning: {warning}", fg="yellow", err=True)
+    verdict = "all diagnostics passed" if report.ok else f"{len(report.warnings)} warning(s)"
+    click.echo(f"\nWrote {out_dir / 'report.md'} ({verdict}) in {wall:.0f} s.")
+
+
+def _comparison_predictors(names: str) -> dict:
+    """``"baseline,extended"`` -> fresh predictors by name."""
+    from ..errors import SbiChurnError
+    from ..predictors.baseline import BaselinePredictor
+    from ..predictors.extended import ExtendedPredictor
+
+    known = {"baseline": BaselinePredictor, "extended": ExtendedPredictor}
+    chosen = [n.strip() for n in names.split(",") if n.strip() and n.strip() != "none"]
+    unknown = [n for n in chosen if n not in known]
+    if unknown:
+        raise SbiChurnError(
+            f"--compare names unknown predictor {unknown[0]!r}; choose from baseline, extended "
+            "or none."
+        )
+    return {name: known[name]() for name in chosen}
+
+
+def _scores_markdown(scores, interval: float) -> str:
+    head = (
+        f"| predictor | pass MSE | churn MSE | pass {interval:.0%} coverage | "
+        f"churn {interval:.0%} coverage |"
+    )
+    lines = [head, "|---|---|---|---|---|"]
+    for name, row in scores.iterrows():
+        cover = [
+            "—" if row[c] != row[c] else f"{row[c]:.0%}"
+            for c in ("pass_coverage", "churn_coverage")
+        ]
+        lines.append(
+            f"| {name} | {row['pass_mse']:.5f} | {row['churn_mse']:.7f} | {cover[0]} | {cover[1]} |"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,113 @@
+"""The main job: fit on released levels, forecast later ones, score them against the truth.
+
+One small fit serves every test (JAX compilation dominates a tiny fit's cost).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from sbi_churn.cli import main
+from sbi_churn.errors import SbiChurnError
+from sbi_churn.forecast import forecast_new_levels
+from sbi_churn.io import write_table
+from sbi_churn.population.bayes_model import simulate_dataset
+from sbi_churn.synthetic import simulate_study
+
+N_LEVELS, CUT = 16, 12
+
+
+@pytest.fixture(scope="module")
+def job(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("forecast")
+    study = simulate_study(n_levels=N_LEVELS, n_players=3000, seed=2)
+    write_table(study.runs, folder / "runs.parquet")
+    write_table(study.human, folder / "human.csv")
+    out = folder / "out"
+    args = [
+        "forecast",
+        "--runs",
+        str(folder / "runs.parquet"),
+        "--human",
+        str(folder / "human.csv"),
+        "--last-fit-level",
+        str(CUT),
+        "--chains",
+        "1",
+        "--warmup",
+        "100",
+        "--draws",
+        "100",
+        "--compare",
+        "baseline",
+        "--out",
+        str(out),
+    ]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    return result.output, out, study.human
+
+
+def test_the_job_writes_a_report_linking_every_output(job):
+    output, out, _ = job
+    assert "held-back scores" in output and "| bayesian |" in output
+    assert "| baseline |" in output
+    report = (out / "report.md").read_text()
+    for name in (
+        "report.md",
+        "predictions.csv",
+        "scores.csv",
+        "forecast.png",
+        "posterior.nc",
+        "diagnostics.md",
+        "retention.csv",
+        "features.csv",
+    ):
+        assert (out / name).is_file(), name
+        if name != "report.md":
+            assert name in report, name
+
+
+def test_every_level_is_predicted_with_its_role_and_truth(job):
+    _, out, human = job
+    table = pd.read_csv(out / "predictions.csv").set_index("level")
+    assert table.index.tolist() == list(range(1, N_LEVELS + 1))
+    assert set(table.loc[table.index <= CUT, "role"]) == {"fit"}
+    assert set(table.loc[table.index > CUT, "role"]) == {"held back"}
+    truth = human.set_index("level")["churn_rate"]
+    np.testing.assert_allclose(table["churn_rate_human"], truth.reindex(table.index))
+    assert (table["pass_rate_lo"] <= table["pass_rate_hi"]).all()
+
+
+def test_scores_are_computed_on_the_held_back_levels_only(job):
+    _, out, human = job
+    table = pd.read_csv(out / "predictions.csv").set_index("level")
+    held = human[human["level"] > CUT].set_index("level")
+    scores = pd.read_csv(out / "scores.csv").set_index("predictor")
+    assert scores.index.tolist() == ["bayesian", "baseline"]
+    predicted = table.loc[held.index]
+    expected = float(((predicted["pass_rate"] - held["pass_rate"]) ** 2).mean())
+    assert scores.loc["bayesian", "pass_mse"] == pytest.approx(expected)
+    assert scores.loc["bayesian", "levels"] == len(held)
+    inside = (held["churn_rate"] >= predicted["churn_rate_lo"]) & (
+        held["churn_rate"] <= predicted["churn_rate_hi"]
+    )
+    assert scores.loc["bayesian", "churn_coverage"] == pytest.approx(inside.mean())
+    assert np.isnan(scores.loc["baseline", "churn_coverage"])
+
+
+def test_a_cut_outside_the_telemetry_is_a_clear_error():
+    features, human, _ = simulate_dataset(8, 2, seed=1)
+    with pytest.raises(SbiChurnError, match="leaves 8 levels to fit and 0 to check"):
+        forecast_new_levels(features, human, last_fit_level=8, compare={})
+
+
+def test_an_unknown_comparison_predictor_is_named(tmp_path):
+    result = CliRunner().invoke(
+        main, ["forecast", "--compare", "ridge", "--runs", str(tmp_path / "runs.csv")]
+    )
+    assert result.exit_code != 0
+    assert "unknown predictor 'ridge'" in result.output
