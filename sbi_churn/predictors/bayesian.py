@@ -151,7 +151,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         )
         self.mcmc_.run(
             jax.random.PRNGKey(self.seed),
-            extra_fields=("diverging", "num_steps"),
+            extra_fields=("diverging", "num_steps", "energy"),  # energy: E-BFMI
             **self.model_kwargs_,
         )
         self.chain_method_ = method
