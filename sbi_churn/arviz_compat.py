@@ -67,6 +67,21 @@ GROUPS = ("posterior", "posterior_predictive", "log_likelihood", "sample_stats",
 ArrayDict = Mapping[str, Any]
 
 
+def _bind_numpyro_initialization() -> None:
+    """Make ``numpyro.infer.initialization`` an attribute of ``numpyro.infer``.
+
+    arviz_base (1.x) loads numpyro lazily and then reads ``numpyro.infer.initialization``;
+    when arviz_base was imported before numpyro, the submodule is imported but never bound
+    as an attribute of its package, and ``from_numpyro`` fails with an AttributeError.
+    """
+    import importlib
+
+    import numpyro.infer
+
+    if not hasattr(numpyro.infer, "initialization"):
+        numpyro.infer.initialization = importlib.import_module("numpyro.infer.initialization")
+
+
 def to_arviz(
     mcmc: Any,
     *,
@@ -100,6 +115,8 @@ def to_arviz(
     coords = {k: np.asarray(v) for k, v in (coords or {}).items()}
     dims = {k: list(v) for k, v in (dims or {}).items()}
     compute_ll = log_likelihood is None or log_likelihood is True
+    _bind_numpyro_initialization()
+
     with warnings.catch_warnings():
         # Both stacks warn when a coordinate is unused by a site; that is not a user problem.
         warnings.simplefilter("ignore", UserWarning)
