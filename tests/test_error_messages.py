@@ -115,7 +115,7 @@ def test_a_missing_extra_names_the_pip_command():
 
 # Each command runs in a fresh interpreter where the extras' packages cannot be imported
 # (``sys.modules[name] = None``), so modules a test session imported earlier do not hide the
-# problem. Commands marked xfail print a traceback today: reported to the lead.
+# problem.
 _NO_EXTRAS = (
     "import sys\n"
     "for name in ('pymunk', 'gymnasium', 'torch', 'ray'):\n"
@@ -123,27 +123,16 @@ _NO_EXTRAS = (
     "from sbi_churn.cli import main\n"
     "main(sys.argv[1:], prog_name='sbi-churn')\n"
 )
-_REPORTED = pytest.mark.xfail(
-    reason="imports the extra without sbi_churn.errors.require(): reported", strict=False
-)
 
 
 @pytest.mark.parametrize(
     ("args", "extras"),
     [
         (["ladder", "sheet", "sheet.png"], ("game",)),
-        pytest.param(
-            ["playtest", "--agent", "greedy", "--levels", "1", "--out", "r.csv"],
-            ("game", "agents"),
-            marks=_REPORTED,
-        ),
-        pytest.param(["train-ppo", "--out", "ckpt"], ("agents",), marks=_REPORTED),
-        pytest.param(
-            ["table2", "--checkpoint", ".", "--out", "t2"], ("game", "agents"), marks=_REPORTED
-        ),
-        pytest.param(
-            ["benchmark", "curves", "--out", "bench", "--levels", "1"], ("game",), marks=_REPORTED
-        ),
+        (["playtest", "--agent", "greedy", "--levels", "1", "--out", "r.csv"], ("game", "agents")),
+        (["train-ppo", "--out", "ckpt"], ("game", "agents")),
+        (["table2", "--checkpoint", ".", "--out", "t2"], ("game", "agents")),
+        (["benchmark", "curves", "--out", "bench", "--levels", "1"], ("game",)),
     ],
     ids=["ladder", "playtest", "train-ppo", "table2", "benchmark-curves"],
 )

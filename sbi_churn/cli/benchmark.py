@@ -77,11 +77,12 @@ def curves(
     """Estimate each level's pass probability as a function of skill (resumable)."""
     import numpy as np
 
-    from ..benchmark.skill_curves import CurveSettings, curves_from_plays, estimate_skill_curves
     from ..errors import require
 
     require("pymunk", "game", "Playing the game")
     from sbi_churn.env import ladder
+
+    from ..benchmark.skill_curves import CurveSettings, curves_from_plays, estimate_skill_curves
 
     settings = CurveSettings(
         skills=tuple(np.round(np.linspace(-3.0, 3.0, n_skills), 6).tolist()),

@@ -106,6 +106,12 @@ def playtest(
     played. Seeds depend only on (level, agent, run), so the table does not depend on the
     number of workers or the backend.
     """
+    from ..errors import require
+
+    require("pymunk", "game", "Playtesting")
+    require("gymnasium", "game", "Playtesting")
+    if agent == "ppo" or agent.startswith("mcts-drl"):
+        require("torch", "agents", f"The {agent} player")
     from sbi_churn.agents.players import AgentSpec
     from sbi_churn.agents.runner import parse_levels
     from sbi_churn.agents.runner import playtest as run_playtest

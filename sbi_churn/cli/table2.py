@@ -78,6 +78,10 @@ def table2(
     methods,
 ) -> None:
     """Play the paper's Table 2 experiment and write it as Markdown and CSV (resumable)."""
+    from ..errors import require
+
+    require("pymunk", "game", "The Table 2 experiment")
+    require("torch", "agents", "The Table 2 experiment")
     from sbi_churn.agents.runner import parse_levels
     from sbi_churn.agents.table2 import run_table2
     from sbi_churn.io import read_human

@@ -71,6 +71,10 @@ def train(
     fresh,
 ) -> None:
     """Train one PPO policy across LEVELS (paper hyperparameters), resuming from OUT."""
+    from ..errors import require
+
+    require("pymunk", "game", "Training PPO")
+    require("torch", "agents", "Training PPO")
     from sbi_churn.agents.ppo import PPOConfig, train_ppo
     from sbi_churn.agents.runner import parse_levels
     from sbi_churn.agents.vec_env import EnvSpec
