@@ -217,6 +217,16 @@ def _validate(
         raise TableError(
             f"the {schema.kind} table is empty", source=source, expected="at least one row"
         )
+    looks_like = detect_kind([str(c) for c in df.columns])
+    if looks_like != schema.kind and looks_like != "features":
+        hint = {"runs": "run `sbi-churn features` on it first"}.get(looks_like, "")
+        raise TableError(
+            f"this looks like a {looks_like} table, not a {schema.kind} table"
+            + (f"; {hint}" if hint else ""),
+            source=source,
+            expected=f"a {schema.kind} table with columns "
+            + ", ".join(c.name for c in schema.columns if c.required),
+        )
     _check_columns(df, schema, source)
     out = df.reset_index(drop=True).copy()
     levels = out["level"] if "level" in out else None

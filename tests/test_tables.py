@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from importlib.resources import files
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -280,3 +282,12 @@ def test_unknown_suffix_and_missing_file_are_errors(tmp_path):
         read_table(tmp_path / "runs.xlsx")
     with pytest.raises(TableError, match="no such file"):
         read_table(tmp_path / "runs.csv")
+
+
+def test_a_table_of_another_kind_is_named_as_such():
+    runs = pd.read_csv(files("sbi_churn") / "data" / "example" / "runs.csv")
+    with pytest.raises(TableError, match=r"looks like a runs table.*sbi-churn features"):
+        validate_features(runs)
+    human = pd.read_csv(files("sbi_churn") / "data" / "example" / "human.csv")
+    with pytest.raises(TableError, match="looks like a human table, not a runs table"):
+        validate_runs(human)
