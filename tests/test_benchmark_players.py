@@ -82,3 +82,24 @@ def test_skill_curves_resume_and_are_monotone(tmp_path):
     assert curves.pass_probability.shape == (2, 3)
     assert np.all(np.diff(curves.pass_probability, axis=1) >= 0)
     assert np.all((curves.pass_probability > 0) & (curves.pass_probability < 1))
+
+
+def test_features_when_a_goal_colour_is_not_on_the_board():
+    level = load_level(
+        {
+            "schema": "sbi_churn/level-v1",
+            "name": "no-green-yet",
+            "columns": 5,
+            "rows": 5,
+            "colors": ["red", "blue", "green"],
+            "spawn_weights": [1, 1, 1],
+            "move_limit": 5,
+            "goals": [{"type": "color", "color": "green", "count": 5}],
+            "layout": ["ababa", "babab", "aabba", "bbaab", "aabba"],
+            "seed": 1,
+        }
+    )
+    game = BlastGame(level, seed=0)
+    assert not (game.color == 2).any()
+    legal, features = visible_move_features(game)
+    assert len(legal) and (features[:, 0] == 0).all()  # no move pops a green bubble yet

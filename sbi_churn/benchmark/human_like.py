@@ -77,7 +77,7 @@ def visible_move_features(game: BlastGame) -> tuple[np.ndarray, np.ndarray]:
     left = game.goals_left
     goal_color = np.asarray(game._goal_color)
     goal_type = np.asarray(game._goal_type)
-    color_left = np.zeros(int(color.max()) + 1 if color.size else 1)
+    color_left = np.zeros(len(game.level.colors))  # every colour of the level, on the board or not
     for c, n in zip(goal_color, left, strict=True):
         if c >= 0:
             color_left[c] += n
