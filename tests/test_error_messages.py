@@ -52,7 +52,7 @@ def test_the_wrong_table_for_a_reader_lists_the_columns_it_needs():
         read_runs(DATA / "human.csv")
     message = str(info.value)
     assert "\n" not in message and "human.csv" in message
-    assert "missing required columns 'agent'" in message
+    assert "this looks like a human table, not a runs table" in message
     assert "expected a runs table with columns level, agent, run" in message
 
 
@@ -75,11 +75,12 @@ def test_a_bad_value_is_named_by_file_row_level_and_column(tmp_path):
     assert "row 3 (level 3), column 'pass_rate'" in message and "[0, 1]" in message
 
 
-def test_a_runs_table_given_as_features_stops_at_its_first_text_column():
+def test_a_runs_table_given_as_features_says_to_compute_features_first():
     with pytest.raises(TableError) as info:
         read_features(DATA / "runs.csv")
     message = str(info.value)
-    assert "\n" not in message and "runs.csv" in message and "column 'agent'" in message
+    assert "\n" not in message and "runs.csv" in message
+    assert "looks like a runs table" in message and "sbi-churn features" in message
 
 
 @pytest.mark.parametrize(
@@ -151,13 +152,15 @@ def test_a_command_without_its_extra_says_which_extra_to_install(args, extras, t
 
 
 def test_predict_from_a_folder_that_is_not_a_fit_says_where_fits_come_from(tmp_path):
+    features = tmp_path / "features.csv"
+    pd.DataFrame({"level": [1, 2], "pass_mean": [0.5, 0.4]}).to_csv(features, index=False)
     line = cli_error(
         [
             "predict",
             "--posterior",
             str(tmp_path),
             "--features",
-            str(DATA / "human.csv"),
+            str(features),
             "--out",
             str(tmp_path / "out"),
         ]
