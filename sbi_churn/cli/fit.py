@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from ._options import nuts_options
 from ._posterior_report import (
     model_parameters,
     write_diagnostics,
@@ -31,10 +32,7 @@ from ._posterior_report import (
     help="Human table of the levels with telemetry.",
 )
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="Output folder.")
-@click.option("--chains", type=click.IntRange(min=1), default=4, show_default=True)
-@click.option("--warmup", type=click.IntRange(min=1), default=1000, show_default=True)
-@click.option("--draws", type=click.IntRange(min=1), default=1000, show_default=True)
-@click.option("--seed", type=int, default=0, show_default=True)
+@nuts_options(warmup=1000, draws=1000)
 @click.option(
     "--interval",
     type=click.FloatRange(0, 1, min_open=True, max_open=True),

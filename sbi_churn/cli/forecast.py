@@ -7,6 +7,8 @@ from pathlib import Path
 
 import click
 
+from ._options import nuts_options
+
 BUNDLED = Path(__file__).resolve().parents[1] / "data" / "benchmark"
 
 
@@ -52,10 +54,7 @@ BUNDLED = Path(__file__).resolve().parents[1] / "data" / "benchmark"
     show_default=True,
     help="Credible-interval probability.",
 )
-@click.option("--chains", type=click.IntRange(min=1), default=4, show_default=True)
-@click.option("--warmup", type=click.IntRange(min=1), default=500, show_default=True)
-@click.option("--draws", type=click.IntRange(min=1), default=500, show_default=True)
-@click.option("--seed", type=int, default=0, show_default=True)
+@nuts_options(warmup=500, draws=500)
 @click.option(
     "--compare",
     default="baseline,extended",
