@@ -46,13 +46,17 @@ def test_masks_budget_and_final_info_follow_the_paper():
 
 
 def test_reset_with_a_seed_reproduces_the_episode():
-    env = BlastPuzzleEnv(level=2)
+    env = BlastPuzzleEnv(level=20)
     outs = []
     for _ in range(2):
         obs, _info = env.reset(seed=42)
         frames = [obs["image"]]
         for a in (100, 500, 900):
-            frames.append(env.step(a)[0]["image"])
+            obs, _reward, terminated, _truncated, _info = env.step(a)
+            frames.append(obs["image"])
+            # An easy level can end within three taps; the episode so far must still match.
+            if terminated:
+                break
         outs.append(frames)
     assert all(np.array_equal(a, b) for a, b in zip(*outs, strict=True))
 
