@@ -20,3 +20,67 @@ def nuts_options(warmup: int, draws: int):
         return command
 
     return decorate
+
+
+# ---- options of the commands that play the game (playtest, table2, train-ppo) ----------------
+FIDELITY = click.Choice(["full", "planning"])
+
+
+def checkpoint_option(*, required: bool, help: str):
+    """``--checkpoint DIR``: a PPO checkpoint folder."""
+    return click.option(
+        "--checkpoint",
+        type=click.Path(file_okay=False),
+        required=required,
+        default=None,
+        help=help,
+    )
+
+
+def levels_folder_option():
+    """``--levels-folder DIR``: another ladder instead of the committed one."""
+    return click.option(
+        "--levels-folder",
+        type=click.Path(file_okay=False),
+        default=None,
+        help="Folder of level_NNN.json files to use instead of the committed ladder.",
+    )
+
+
+def fidelity_option(name: str = "--fidelity", *, default: str = "full", help: str | None = None):
+    """``--fidelity`` or ``--planning-fidelity``: the physics of the game or of the planner."""
+    return click.option(name, type=FIDELITY, default=default, show_default=True, help=help)
+
+
+def iterations_option():
+    """``--iterations N``: MCTS iterations per move."""
+    return click.option(
+        "--iterations",
+        type=click.IntRange(min=1),
+        default=None,
+        help="MCTS iterations per move (default: the paper's 200).",
+    )
+
+
+def backend_options(workers_help: str = "Local worker processes."):
+    """``--workers --backend --address``: where the runs are played."""
+    options = [
+        click.option(
+            "--workers",
+            type=click.IntRange(min=1),
+            default=1,
+            show_default=True,
+            help=workers_help,
+        ),
+        click.option(
+            "--backend", type=click.Choice(["local", "ray"]), default="local", show_default=True
+        ),
+        click.option("--address", default=None, help="Ray cluster address (with --backend ray)."),
+    ]
+
+    def decorate(command):
+        for option in reversed(options):
+            command = option(command)
+        return command
+
+    return decorate

@@ -4,6 +4,14 @@ from __future__ import annotations
 
 import click
 
+from ._options import (
+    backend_options,
+    checkpoint_option,
+    fidelity_option,
+    iterations_option,
+    levels_folder_option,
+)
+
 AGENT_NAMES = [
     "ppo",
     "mcts-vanilla",
@@ -31,21 +39,10 @@ AGENT_NAMES = [
     required=True,
     help="Runs table to write (.csv or .parquet); finished chunks go to OUT.parts/.",
 )
-@click.option(
-    "--checkpoint",
-    type=click.Path(file_okay=False),
-    default=None,
-    help="PPO checkpoint folder (for ppo and the DRL MCTS variants).",
+@checkpoint_option(
+    required=False, help="PPO checkpoint folder (for ppo and the DRL MCTS variants)."
 )
-@click.option(
-    "--workers",
-    type=click.IntRange(min=1),
-    default=1,
-    show_default=True,
-    help="Local worker processes.",
-)
-@click.option("--backend", type=click.Choice(["local", "ray"]), default="local", show_default=True)
-@click.option("--address", default=None, help="Ray cluster address (with --backend ray).")
+@backend_options()
 @click.option(
     "--chunk-size",
     type=click.IntRange(min=1),
@@ -58,32 +55,12 @@ AGENT_NAMES = [
     default=None,
     help="Move budget as a multiple of the human limit (default 4 for ppo, else 1).",
 )
-@click.option(
-    "--levels-folder",
-    type=click.Path(file_okay=False),
-    default=None,
-    help="Folder of level_NNN.json files to use instead of the committed ladder.",
+@levels_folder_option()
+@fidelity_option(help="Physics fidelity of the played game.")
+@fidelity_option(
+    "--planning-fidelity", default="planning", help="Physics fidelity of the MCTS simulator."
 )
-@click.option(
-    "--fidelity",
-    type=click.Choice(["full", "planning"]),
-    default="full",
-    show_default=True,
-    help="Physics fidelity of the played game.",
-)
-@click.option(
-    "--planning-fidelity",
-    type=click.Choice(["full", "planning"]),
-    default="planning",
-    show_default=True,
-    help="Physics fidelity of the MCTS simulator.",
-)
-@click.option(
-    "--iterations",
-    type=click.IntRange(min=1),
-    default=None,
-    help="MCTS iterations per move (default: the paper's 200).",
-)
+@iterations_option()
 def playtest(
     agent,
     levels,

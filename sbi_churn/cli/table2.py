@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import click
 
+from ._options import (
+    backend_options,
+    checkpoint_option,
+    fidelity_option,
+    iterations_option,
+    levels_folder_option,
+)
+
 
 @click.command()
-@click.option(
-    "--checkpoint",
-    type=click.Path(file_okay=False),
-    required=True,
-    help="PPO checkpoint folder (PPO and the DRL MCTS variants).",
-)
+@checkpoint_option(required=True, help="PPO checkpoint folder (PPO and the DRL MCTS variants).")
 @click.option(
     "--out",
     type=click.Path(file_okay=False),
@@ -34,27 +37,12 @@ import click
     show_default=True,
     help="Goal-greedy runs per level to rank levels when no Human table is given.",
 )
-@click.option(
-    "--iterations",
-    type=click.IntRange(min=1),
-    default=None,
-    help="MCTS iterations per move (default: the paper's 200).",
+@iterations_option()
+@fidelity_option(
+    "--planning-fidelity", default="planning", help="Physics fidelity of the MCTS simulator."
 )
-@click.option(
-    "--planning-fidelity",
-    type=click.Choice(["full", "planning"]),
-    default="planning",
-    show_default=True,
-)
-@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True)
-@click.option("--backend", type=click.Choice(["local", "ray"]), default="local", show_default=True)
-@click.option("--address", default=None, help="Ray cluster address (with --backend ray).")
-@click.option(
-    "--levels-folder",
-    type=click.Path(file_okay=False),
-    default=None,
-    help="Folder of level_NNN.json files to use instead of the committed ladder.",
-)
+@backend_options()
+@levels_folder_option()
 @click.option(
     "--methods",
     default="mcts-vanilla,mcts-drl,mcts-myopic,mcts-drl-myopic,ppo",

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from ._options import fidelity_option, levels_folder_option
+
 
 @click.command("train-ppo")
 @click.option(
@@ -41,15 +43,8 @@ import click
 @click.option("--buffer-size", type=click.IntRange(min=1), default=None)
 @click.option("--horizon", type=click.IntRange(min=1), default=None)
 @click.option("--minibatch-size", type=click.IntRange(min=1), default=None)
-@click.option(
-    "--levels-folder",
-    type=click.Path(file_okay=False),
-    default=None,
-    help="Folder of level_NNN.json files to use instead of the committed ladder.",
-)
-@click.option(
-    "--fidelity", type=click.Choice(["full", "planning"]), default="full", show_default=True
-)
+@levels_folder_option()
+@fidelity_option(help="Physics fidelity of the training game.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option(
     "--threads", type=click.IntRange(min=1), default=1, show_default=True, help="Torch threads."
