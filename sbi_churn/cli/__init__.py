@@ -34,6 +34,7 @@ SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
     "table2": ("table2", "table2", "The paper's Table 2: MCTS variants and PPO, hardest levels."),
     "features": ("features", "features", "Per-level F16/F20/F3/F3P features from a Runs table."),
     "evaluate": ("evaluate", "evaluate", "Cross-validate predictors as in the paper (Table 1)."),
+    "reproduce": ("reproduce", "reproduce", "The paper's Tables 1-2, Figures 2-5 and findings."),
     "fit": ("fit", "fit", "Fit the Bayesian population model; posterior, predictions, report."),
     "predict": ("predict", "predict", "Rates with intervals for new levels from a stored fit."),
     "diagnose": ("diagnose", "diagnose", "R-hat, ESS, divergences, E-BFMI, LOO of a posterior."),

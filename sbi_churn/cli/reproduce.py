@@ -1,0 +1,119 @@
+"""``sbi-churn reproduce``: the paper's Table 1, Figures 2-5 and Table 2 on a benchmark folder."""
+
+from __future__ import annotations
+
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import click
+
+from ._options import nuts_options
+from .benchmark import DEFAULT_DIR
+
+
+@click.command()
+@click.option(
+    "--benchmark",
+    "folder",
+    type=click.Path(file_okay=False),
+    default=str(DEFAULT_DIR),
+    show_default=True,
+    help="Folder with human.csv, runs_ppo.parquet, runs_mcts-drl-myopic.parquet and, for "
+    "Table 2, runs_mcts-hardest.parquet.",
+)
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False),
+    default="reproduction-output",
+    show_default=True,
+    help="Output folder; finished fits are cached in OUT/cache and reused on reruns.",
+)
+@click.option("--folds", type=click.IntRange(min=2), default=5, show_default=True)
+@nuts_options(warmup=500, draws=500)
+@click.option(
+    "--skip-bayesian", is_flag=True, help="Only the paper's 12 configurations, no NUTS fits."
+)
+@click.option(
+    "--bayesian-agent",
+    type=click.Choice(["mcts-drl-myopic", "ppo"]),
+    default="mcts-drl-myopic",
+    show_default=True,
+    help="Whose features the Bayesian model gets (with each feature set).",
+)
+@click.option("--grid-skill", type=click.IntRange(min=2), default=12, show_default=True)
+@click.option("--grid-failures", type=click.IntRange(min=1), default=30, show_default=True)
+@click.option("--extended-seeds", type=click.IntRange(min=1), default=5, show_default=True)
+@click.option("--extended-players", type=click.IntRange(min=10), default=3000, show_default=True)
+@click.option("--extended-evaluations", type=click.IntRange(min=1), default=300, show_default=True)
+@click.option(
+    "--docs-page",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Also fill this Markdown page's reproduce:begin/end section (e.g. docs/results.md) "
+    "and copy the figures beside it.",
+)
+def reproduce(
+    folder,
+    out,
+    folds,
+    chains,
+    warmup,
+    draws,
+    seed,
+    skip_bayesian,
+    bayesian_agent,
+    grid_skill,
+    grid_failures,
+    extended_seeds,
+    extended_players,
+    extended_evaluations,
+    docs_page,
+) -> None:
+    """Reproduce the paper's Sections 5-6 on the benchmark and say which findings hold.
+
+    Table 1 for the 12 configurations ({Baseline, Extended} x {DRL, MCTS} x {F16, F3, F3P})
+    plus the Bayesian model with each feature set, with --folds-fold cross-validation; the
+    Figure 2 correlation curves, Figure 3 box plots, Figures 4-5 scatter plots and Table 2;
+    OUT/reproduction.md links them all beside the paper's numbers. --seed seeds the folds, the
+    extended predictor and NUTS. Resumable: stop it with Ctrl-C and run it again.
+    """
+    from ..reproduction import ReproductionSettings
+    from ..reproduction import reproduce as run
+    from ..reproduction_report import check_docs_page, write_outputs
+
+    settings = ReproductionSettings(
+        folds=folds,
+        seed=seed,
+        skip_bayesian=skip_bayesian,
+        bayesian_agent=bayesian_agent,
+        chains=chains,
+        warmup=warmup,
+        draws=draws,
+        grid_skill=grid_skill,
+        grid_failures=grid_failures,
+        extended_seeds=extended_seeds,
+        extended_players=extended_players,
+        extended_evaluations=extended_evaluations,
+    )
+    if docs_page:
+        check_docs_page(docs_page)  # before hours of fits, not after
+    start = time.perf_counter()
+    try:
+        result = run(folder, out, settings)
+    except KeyboardInterrupt:
+        cache = Path(out) / "cache"
+        done = sum(1 for _ in cache.glob("*/*.json")) if cache.is_dir() else 0
+        click.echo(f"\nInterrupted; {done} finished fits are kept in {cache}. Rerun to resume.")
+        sys.exit(130)
+    wall = time.perf_counter() - start
+    command = "sbi-churn " + shlex.join(sys.argv[1:]) if sys.argv[1:2] == ["reproduce"] else None
+    report = write_outputs(result, out, docs_page=docs_page, command=command, wall_s=wall)
+    click.echo("")
+    for finding in result.findings:
+        click.echo(f"{finding.verdict:>13}: {finding.claim}")
+    done = f"{result.fits_run} fits run, {result.fits_reused} reused"
+    click.echo(f"\nWrote {report} ({done}; {wall:.0f} s).")
+    if docs_page:
+        click.echo(f"Updated {docs_page}.")
