@@ -12,7 +12,10 @@ mean-field: boredom is a per-player draw, so the test that these counts match
 survivors.
 
 The loop runs over levels and, within a level, over attempt numbers, each step vectorised over
-the players still trying, so the work is proportional to the attempts actually made.
+the players still trying, so the work is proportional to the attempts actually made. Each
+player draws one uniform per level and passes on the first attempt at which its probability of
+having failed every attempt so far drops below it (inverse CDF), so attempts need no random
+numbers of their own and no exponentials (odds factorise into player, level and attempt).
 """
 
 from __future__ import annotations
@@ -107,32 +110,46 @@ def simulate_players(
     m = rng.choice(pmf.size, size=n_players, p=pmf / pmf.sum())
     alpha, beta = boredom_params(p.boredom_mean, p.boredom_concentration)
     b = rng.beta(alpha, beta, n_players)
-    # Work in logit units divided by the temperature once: z_k = s' + g' (k-1) - d'.
-    s, g, d = s / p.temperature, p.learning_rate / p.temperature, d / p.temperature
+    # Attempt k+1 fails with probability 1 / (1 + e^{s - d} e^{g k}) (logits over t): one exp
+    # per player and level, then a constant factor per attempt.
+    odds_player = np.exp(s / p.temperature)
+    odds_level = np.exp(-d / p.temperature)
+    odds_attempt = np.exp(p.learning_rate / p.temperature * np.arange(grid.n_attempts))
 
     counts = np.zeros((5, n_levels))
+    inv_k = np.r_[0.0, 1.0 / np.arange(1, grid.n_attempts + 1)]  # 1/attempts, 0 = never passed
     for level in range(n_levels):
-        n = s.size
+        n = odds_player.size
         if n == 0:
             break
-        attempts = np.zeros(n, dtype=np.int64)  # attempt on which the player passed, 0 = none
-        trying = np.arange(n)
-        base = s - d[level]
-        for k in range(grid.n_attempts):
-            prob = 1.0 / (1.0 + np.exp(-(base[trying] + g * k)))
-            win = rng.random(trying.size) < prob
-            attempts[trying[win]] = k + 1
-            trying = trying[~win]
-            # After k+1 failures a player goes on only if it tolerates that many.
-            trying = trying[m[trying] > k]
+        # Inverse CDF with one uniform per player: it passes on the first attempt k at which
+        # Q_k = prod_{j<=k} (1 - p_j) drops below u, so P(pass at k) = Q_{k-1} - Q_k.
+        u, v = rng.random((2, n))  # v: the boredom draw after a pass
+        odds = odds_player * odds_level[level]
+        q = 1.0 / (1.0 + odds * odds_attempt[0])
+        attempts = (q < u).astype(np.int64)  # attempt on which the player passed, 0 = none
+        # After k+1 failures a player goes on only if it tolerates that many.
+        trying = np.flatnonzero((attempts == 0) & (m > 0))
+        q = q[trying]
+        for k in range(1, grid.n_attempts):
             if trying.size == 0:
                 break
-        passed = attempts > 0
-        inv = np.where(passed, 1.0 / np.maximum(attempts, 1), 0.0)
-        churn = ~passed | (rng.random(n) < b)
-        counts[:, level] = (n, passed.sum(), churn.sum(), inv.sum(), (inv * inv).sum())
+            q = q / (1.0 + odds[trying] * odds_attempt[k])
+            win = q < u[trying]
+            attempts[trying[win]] = k + 1
+            go_on = ~win & (m[trying] > k)
+            trying, q = trying[go_on], q[go_on]
+        by_attempts = np.bincount(attempts, minlength=inv_k.size)
+        churn = (attempts == 0) | (v < b)
+        counts[:, level] = (
+            n,
+            n - by_attempts[0],
+            churn.sum(),
+            by_attempts @ inv_k,
+            by_attempts @ inv_k**2,
+        )
         stay = ~churn
-        s, m, b = s[stay], m[stay], b[stay]
+        odds_player, m, b = odds_player[stay], m[stay], b[stay]
     tried, passed, churned, inv_sum, inv_sq = counts
     return PlayerSimulation(
         tried=tried.astype(np.int64),
