@@ -35,6 +35,7 @@ __all__ = ["BEGIN", "END", "check_docs_page", "render_report", "update_docs_page
 
 BEGIN, END = "<!-- reproduce:begin -->", "<!-- reproduce:end -->"
 ORIGINALS = ("Baseline-DRL-F16", "Extended-DRL-F16")
+BUNDLED = Path(__file__).resolve().parent / "data" / "benchmark"
 _KEYS = ["predictor", "agent", "feature_set"]
 
 
@@ -125,17 +126,28 @@ def update_docs_page(
     command: str | None = None,
     wall_s: float | None = None,
 ) -> Path:
-    """Put the report between the page's markers; copy its PNG and CSV files beside the page."""
+    """Put the report between the page's markers; copy the files it links beside the page.
+
+    ``docs/results.md`` gets its files in ``docs/results/`` (PNG and CSV files there that the
+    report no longer links are removed).
+    """
     page, out = Path(page), Path(out)
     text = check_docs_page(page)
     assets = page.parent / page.stem
+    linked: list[str] = []
+
+    def link(name: str) -> str:
+        linked.append(name)
+        return f"{page.stem}/{name}"
+
+    body = render_report(result, link=link, command=command, wall_s=wall_s)
     assets.mkdir(parents=True, exist_ok=True)
-    for path in sorted(out.iterdir()):
-        if path.is_file() and path.suffix in (".png", ".csv"):
-            shutil.copyfile(path, assets / path.name)
-    body = render_report(
-        result, link=lambda name: f"{page.stem}/{name}", command=command, wall_s=wall_s
-    )
+    for stale in assets.iterdir():
+        # The folder is the command's: figures of configurations no longer plotted go.
+        if stale.is_file() and stale.suffix in (".png", ".csv") and stale.name not in linked:
+            stale.unlink()
+    for name in linked:
+        shutil.copyfile(out / name, assets / name)
     head, rest = text.split(BEGIN, 1)
     tail = rest.split(END, 1)[1]
     page.write_text(f"{head}{BEGIN}\n\n{body}\n{END}{tail}")
@@ -208,6 +220,45 @@ def _table2_paper_means() -> str:
     return "\n".join(lines) + "\n"
 
 
+def _shown(folder: Path) -> str:
+    """The folder as the reader should see it: relative to the checkout or working folder."""
+    folder = folder.resolve()
+    for root in (BUNDLED.parents[2], Path.cwd()):
+        if folder.is_relative_to(root):
+            return str(folder.relative_to(root)) or "."
+    return str(folder)
+
+
+def _header(result: ReproductionResult, command: str | None, wall_s: float | None) -> list[str]:
+    s = result.settings
+    bundled = result.tables.folder.resolve() == BUNDLED
+    what = (
+        "the bundled virtual-human benchmark, not human data: the paper's numbers come from "
+        "the real game's telemetry, ours from simulated players, so compare directions and "
+        "orders of magnitude, not digits"
+        if bundled
+        else "a benchmark folder"
+    )
+    bayes = (
+        "Bayesian model skipped."
+        if s.skip_bayesian
+        else f"Bayesian model on {s.bayesian_agent} features, NUTS {s.chains} chains × "
+        f"({s.warmup} warm-up + {s.draws} draws), type grid {s.grid_skill} skills × "
+        f"{s.grid_failures} failures."
+    )
+    n_fits = result.fits_run + result.fits_reused
+    return [
+        f"Computed by `{command or 'sbi-churn reproduce'}` from `{_shown(result.tables.folder)}` "
+        f"({len(result.tables.human)} levels with telemetry), {what}.",
+        "",
+        f"Settings: {s.folds}-fold cross-validation over levels (seed {s.seed}); extended "
+        f"predictor averaged over {s.extended_seeds} optimiser seeds per fold "
+        f"({s.extended_players} simulated players, {s.extended_evaluations} evaluations); " + bayes,
+        f"{n_fits} fits ({result.fits_run} run by this call, {result.fits_reused} reused from "
+        "its cache)" + (f"; this call's wall time {wall_s:.0f} s." if wall_s is not None else "."),
+    ]
+
+
 def render_report(
     result: ReproductionResult,
     *,
@@ -218,28 +269,9 @@ def render_report(
     """The report's Markdown body (sections at ``##``); ``link`` maps a file name to its URL."""
     from .evaluation import table1_markdown
 
-    s = result.settings
     t1 = result.table1
-    n_levels = len(result.tables.human)
     lines = [
-        f"Computed by `{command or 'sbi-churn reproduce'}` from `{result.tables.folder}` "
-        f"({n_levels} levels with telemetry). Where that folder is the bundled dataset, it is "
-        "the virtual-human benchmark, not human data: the paper's numbers come from the real "
-        "game's telemetry, ours from simulated players, so compare directions and orders of "
-        "magnitude, not digits.",
-        "",
-        f"Settings: {s.folds}-fold cross-validation over levels (seed {s.seed}); extended "
-        f"predictor averaged over {s.extended_seeds} optimiser seeds per fold "
-        f"({s.extended_players} simulated players, {s.extended_evaluations} evaluations); "
-        + (
-            "Bayesian model skipped."
-            if s.skip_bayesian
-            else f"Bayesian model on {s.bayesian_agent} features, NUTS {s.chains} chains × "
-            f"({s.warmup} warm-up + {s.draws} draws), type grid {s.grid_skill} skills × "
-            f"{s.grid_failures} failures."
-        ),
-        f"Fits: {result.fits_run} run now, {result.fits_reused} reused from the cache"
-        + (f"; wall time {wall_s:.0f} s." if wall_s is not None else "."),
+        *_header(result, command, wall_s),
         "",
         *[f"- {note}" for note in result.notes],
         "",

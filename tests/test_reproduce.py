@@ -60,6 +60,10 @@ def done(bench, tmp_path_factory):
     return out, result.output
 
 
+def _links(markdown: str) -> list[str]:
+    return [part.split(")")[0] for part in markdown.split("](")[1:]]
+
+
 def _count_fits(monkeypatch) -> list:
     calls = []
     real = evaluation._run_fold
@@ -90,7 +94,7 @@ def test_outputs_exist_and_the_report_links_only_files_that_exist(done):
     ]:
         assert (out / name).is_file(), name
     report = (out / "reproduction.md").read_text()
-    for target in pd.Series(report.split("](")[1:]).str.split(")").str[0]:
+    for target in _links(report):
         assert (out / target).is_file(), target
     table1 = pd.read_csv(out / "table1.csv")
     assert len(table1) == 12 and set(table1["agent"]) == {"DRL", "MCTS"}
@@ -224,7 +228,9 @@ def test_bayesian_rows_get_coverage_crps_and_fill_a_docs_page(done, bench, tmp_p
     assert text.startswith("# Results\n\nHow to run.") and text.endswith(f"{END}\n\nAfter.\n")
     assert "stale text" not in text and "90 % coverage" in text
     assert "(results/fig3_mse_boxplots.png)" in text
-    assert (tmp_path / "docs" / "results" / "fig3_mse_boxplots.png").is_file()
+    assets = sorted(p.name for p in (tmp_path / "docs" / "results").iterdir())
+    assert "fig3_mse_boxplots.png" in assets and "table1.csv" in assets
+    assert {f"(results/{name})" for name in assets} <= {f"({t})" for t in _links(text)}
 
 
 def test_a_docs_page_without_markers_is_refused_before_any_fit(bench, tmp_path):

@@ -74,7 +74,7 @@ def reproduce(
     """Reproduce the paper's Sections 5-6 on the benchmark and say which findings hold.
 
     Table 1 for the 12 configurations ({Baseline, Extended} x {DRL, MCTS} x {F16, F3, F3P})
-    plus the Bayesian model with each feature set, with --folds-fold cross-validation; the
+    plus the Bayesian model with each feature set, cross-validated over levels (--folds); the
     Figure 2 correlation curves, Figure 3 box plots, Figures 4-5 scatter plots and Table 2;
     OUT/reproduction.md links them all beside the paper's numbers. --seed seeds the folds, the
     extended predictor and NUTS. Resumable: stop it with Ctrl-C and run it again.
