@@ -8,11 +8,12 @@ taps hit a valid group or booster.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import nn
 from torch.distributions import Categorical
 
-__all__ = ["ActorCritic", "Encoder", "MaskedCategorical", "masked_logits"]
+__all__ = ["ActorCritic", "Encoder", "MaskedCategorical", "NumpyPolicyHead", "masked_logits"]
 
 #: Logit given to masked actions: finite, so entropies and log-probabilities stay NaN-free,
 #: and low enough that ``exp`` underflows to exactly 0 in float32.
@@ -73,6 +74,7 @@ class Encoder(nn.Module):
                 nn.ReLU(),
                 nn.Flatten(),
             )
+        self.input_shape = (c, h, w)  # channels first, as the CNN sees it
         with torch.no_grad():
             n_flat = self.cnn(torch.zeros(1, c, h, w)).shape[1]
         self.project = nn.Sequential(_layer(nn.Linear(n_flat + vector_dim, hidden)), nn.ReLU())
@@ -111,3 +113,93 @@ class ActorCritic(nn.Module):
         if action is None:
             action = dist.sample()
         return action, dist.log_prob(action), dist.entropy(), value
+
+
+class _Conv:
+    """One ``relu(conv2d)`` layer for one image ``(C, H, W)`` as a gather and a matrix
+    product: the im2col index of the (zero-padded) input is computed once per input shape,
+    so a call is a ``take``, a product by ``weight`` ``(O, C k k + 1)`` (bias folded in as a
+    last column against a row of ones) and a ``maximum``; ``(O, H', W')`` float32."""
+
+    def __init__(self, weight: np.ndarray, bias: np.ndarray, stride: int, pad: int) -> None:
+        self.out, self.c, self.k = weight.shape[0], weight.shape[1], weight.shape[2]
+        self.weight = np.concatenate([weight.reshape(self.out, -1), bias[:, None]], axis=1)
+        self.stride, self.pad = stride, pad
+        self.shape: tuple[int, ...] | None = None
+
+    def _prepare(self, shape: tuple[int, ...]) -> None:
+        c, h, w = shape
+        k, s, p = self.k, self.stride, self.pad
+        hp, wp = h + 2 * p, w + 2 * p
+        ho, wo = (hp - k) // s + 1, (wp - k) // s + 1
+        ci, di, dj, oi, oj = np.ix_(
+            np.arange(c), np.arange(k), np.arange(k), np.arange(ho), np.arange(wo)
+        )
+        index = (ci * hp + (oi * s + di)) * wp + (oj * s + dj)  # (c, k, k, ho, wo)
+        self.index = index.reshape(c * k * k, ho * wo)
+        self.padded = np.zeros((c, hp, wp), dtype=np.float32)  # border stays 0
+        self.cols = np.ones((c * k * k + 1, ho * wo), dtype=np.float32)  # last row: bias
+        self.out_shape = (self.out, ho, wo)
+        self.shape = shape
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        if x.shape != self.shape:
+            self._prepare(x.shape)
+        p = self.pad
+        if p:
+            self.padded[:, p:-p, p:-p] = x
+            x = self.padded
+        np.take(x.reshape(-1), self.index, out=self.cols[:-1])
+        out = self.weight @ self.cols
+        np.maximum(out, 0.0, out=out)
+        return out.reshape(self.out_shape)
+
+
+class NumpyPolicyHead:
+    """The policy logits of an :class:`ActorCritic` for one observation, in numpy float32.
+
+    Same function as ``ActorCritic(image[None], vector[None])[0][0]`` (to float32 rounding,
+    ~1e-6 relative), without torch's per-module call overhead: ~0.1 ms a call against ~0.8
+    ms, which is what a DRL rollout move of tree search pays (Sec. 5.1.1: every rollout move
+    is sampled from the policy). The value head is not computed.
+    """
+
+    def __init__(self, agent: ActorCritic) -> None:
+        enc = agent.encoder
+        convs = [m for m in enc.cnn if isinstance(m, nn.Conv2d)]
+        lin = enc.project[0]
+
+        def arr(t: torch.Tensor) -> np.ndarray:
+            return np.ascontiguousarray(t.detach().cpu().numpy(), dtype=np.float32)
+
+        self.convs = [
+            _Conv(arr(m.weight), arr(m.bias), int(m.stride[0]), int(m.padding[0])) for m in convs
+        ]
+        self.channels_last = enc.channels_last
+        self.scale = np.float32(enc.scale)
+        with torch.no_grad():
+            n_flat = enc.cnn(torch.zeros(1, *enc.input_shape)).shape[1]
+        w = arr(lin.weight)  # (hidden, n_flat + vector_dim)
+        self.project_image = np.ascontiguousarray(w[:, :n_flat])
+        self.project_vector = np.ascontiguousarray(w[:, n_flat:])
+        self.project_bias = arr(lin.bias)
+        self.policy_weight = arr(agent.policy.weight)  # (n_actions, hidden)
+        self.policy_bias = arr(agent.policy.bias)
+
+    def __call__(self, image: np.ndarray, vector: np.ndarray) -> np.ndarray:
+        """Logits ``(n_actions,)`` float32 of one observation (``image`` as the environment
+        gives it, ``vector`` ``(D,)``)."""
+        x = np.asarray(image)
+        x = x.transpose(2, 0, 1) if self.channels_last else x
+        x = x.astype(np.float32)
+        if self.scale != 1.0:
+            x = x * self.scale
+        for conv in self.convs:
+            x = conv(x)
+        z = self.project_image @ x.reshape(-1)
+        z += self.project_vector @ np.asarray(vector, dtype=np.float32)
+        z += self.project_bias
+        np.maximum(z, 0.0, out=z)
+        out = self.policy_weight @ z
+        out += self.policy_bias
+        return out

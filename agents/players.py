@@ -30,7 +30,7 @@ from sbi_churn.errors import SbiChurnError
 
 from .mcts import MCTS, VARIANTS
 
-__all__ = ["AGENTS", "AgentSpec", "play_run"]
+__all__ = ["AGENTS", "AgentSpec", "drl_rollout_policy", "one_blas_thread", "play_run"]
 
 AGENTS = ("ppo", "mcts-vanilla", "mcts-drl", "mcts-myopic", "mcts-drl-myopic", "random", "greedy")
 
@@ -132,12 +132,44 @@ def _policy(folder: str):
     return PPOPolicy(folder)
 
 
+def one_blas_thread() -> None:
+    """Limit numpy's BLAS to one thread in this process (a player is one core's work).
+
+    OpenBLAS defaults to one thread per core; on a shared 2-core machine its threads wait on
+    each other, and a 256 x 2048 matrix-vector product of the policy took 1.8 ms instead of
+    0.08. Per-element results do not depend on the thread count (each output is one dot
+    product, computed alike). Without ``threadpoolctl`` (scikit-learn's dependency) nothing
+    changes."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - installed with scikit-learn
+        return
+    threadpool_limits(1, user_api="blas")
+
+
 def drl_rollout_policy(spec: AgentSpec):
-    """``(game, rng) -> tap`` sampled from the PPO policy, for the DRL MCTS variants."""
+    """``(game, rng) -> tap`` sampled from the PPO policy, for the DRL MCTS variants.
+
+    The same sampling as :meth:`~sbi_churn.agents.checkpoint.PPOPolicy.act` (Gumbel-max over
+    the masked logits, with the caller's generator), but the logits come from
+    :class:`~sbi_churn.agents.networks.NumpyPolicyHead`: a tenth of torch's cost for one
+    observation, which is what every rollout move pays."""
+    from .networks import MASKED_LOGIT, NumpyPolicyHead
+
     policy = _policy(spec.checkpoint)
+    head = NumpyPolicyHead(policy.agent)
+    obs_mode = policy.obs_mode
+    one_blas_thread()
 
     def rollout_policy(game: Any, rng: np.random.Generator) -> int:
-        return policy.act(observe(spec, game, policy.obs_mode), game.action_mask(), rng)
+        obs = observe(spec, game, obs_mode)
+        logits = head(obs["image"], obs["vector"])
+        mask = game.action_mask()
+        if not mask.any():  # every target out of the taps' reach: the taps that snap to one
+            mask = np.zeros_like(mask)
+            mask[game.legal_actions()] = True
+        logits = np.where(mask, logits, np.float32(MASKED_LOGIT))
+        return int(np.argmax(logits + rng.gumbel(size=logits.shape)))
 
     return rollout_policy
 
@@ -163,6 +195,7 @@ def play_run(spec: AgentSpec, level: int, seed: int) -> dict:
     game = make_game(spec, level, game_seed, spec.fidelity)
     total = 0.0
     if spec.name.startswith("mcts"):
+        one_blas_thread()
         config = spec.mcts_config
         sim = make_game(spec, level, game_seed, spec.planning_fidelity)
         rollout = drl_rollout_policy(spec) if config.rollout_policy == "drl" else None

@@ -5,7 +5,10 @@ figure is the mean wall time of ``--decisions`` consecutive decisions of one run
 with subtree reuse, on a late (hard) level. The DRL variants use ``--checkpoint`` or, without
 one, an untrained policy of the same architecture (the same cost per rollout move). The real
 game advances at full fidelity; the planner simulates at the stated planning fidelity.
-Target: DRL-Myopic at most 1 s per decision. The machine is shared: timings are upper bounds.
+Target: DRL-Myopic at most 1 s per decision on one core. Times are CPU seconds of this process
+(``time.process_time``: on a shared machine wall time counts other jobs' slices too), wall
+seconds beside them; numpy's BLAS is limited to one thread, as the playtest runner does. Also
+printed: the planner's simulated moves per CPU second (expansions plus rollout moves).
 
     python benchmarks/bench_mcts.py [--level 140] [--decisions 2] [--iterations 200]
 """
@@ -31,6 +34,19 @@ def level_for(index: int):
         return replace(level_draft(LADDER_SEED, index), move_limit=30)
 
 
+def _count_moves(game) -> list[int]:
+    """A one-element counter of ``game.step`` calls (wraps the bound method)."""
+    count = [0]
+    step = game.step
+
+    def counted(action):
+        count[0] += 1
+        return step(action)
+
+    game.step = counted
+    return count
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--level", type=int, default=140)
@@ -42,12 +58,15 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
 
+    from sbi_churn.agents import players
     from sbi_churn.agents.mcts import MCTS, VARIANTS
     from sbi_churn.agents.players import AgentSpec, drl_rollout_policy
     from sbi_churn.agents.ppo import untrained_checkpoint
     from sbi_churn.agents.vec_env import EnvSpec
     from sbi_churn.env import BlastGame
 
+    if hasattr(players, "one_blas_thread"):  # absent before the speed work (baseline runs)
+        players.one_blas_thread()
     level = level_for(args.level)
     tmp = tempfile.TemporaryDirectory()
     checkpoint = args.checkpoint or str(
@@ -64,19 +83,23 @@ def main() -> None:
             spec = AgentSpec(name, checkpoint=checkpoint, planning_fidelity=fidelity)
             rollout = drl_rollout_policy(spec) if config.rollout_policy == "drl" else None
             game = BlastGame(level, seed=1)
-            planner = MCTS(BlastGame(level, seed=2, fidelity=fidelity), config, rollout, seed=3)
-            times = []
+            sim = BlastGame(level, seed=2, fidelity=fidelity)
+            planner = MCTS(sim, config, rollout, seed=3)
+            moves = _count_moves(sim)
+            cpu, wall = [], []
             for _ in range(args.decisions):
                 if game.done:
                     break
-                start = time.perf_counter()
+                start, start_wall = time.process_time(), time.perf_counter()
                 action = planner.plan(game)
-                times.append(time.perf_counter() - start)
+                cpu.append(time.process_time() - start)
+                wall.append(time.perf_counter() - start_wall)
                 game.step(action)
                 planner.advance(action, game)
             print(
-                f"{name:16s} planning={fidelity:8s} {np.mean(times):7.2f} s per decision "
-                f"(min {np.min(times):.2f})"
+                f"{name:16s} planning={fidelity:8s} {np.mean(cpu):6.2f} s CPU per decision "
+                f"(min {np.min(cpu):.2f}, wall {np.mean(wall):.2f}), "
+                f"{moves[0] / sum(cpu):5.0f} simulated moves/s"
             )
 
 

@@ -41,7 +41,11 @@ class SettleSettings:
 
     ``dt`` (s) per step, ``iterations`` of the contact solver, stop once every speed is below
     ``rest_speed`` (px/s) after at least ``min_steps``, never more than ``max_steps``
-    (``rest_speed = 0``: no rest test, always ``max_steps``).
+    (``rest_speed = 0``: no rest test, always ``max_steps``). ``overflow_steps``: then up to
+    this many more steps while an item is more than one row (``2 R``) above the playfield's
+    top and some speed is at least ``overflow_speed`` px/s (a coarse settle leaves falling
+    columns hanging; without these steps a full board grows towers above its top, where no tap
+    reaches).
     """
 
     dt: float
@@ -49,17 +53,31 @@ class SettleSettings:
     rest_speed: float
     min_steps: int
     max_steps: int
+    overflow_steps: int = 0
+    overflow_speed: float = 15.0
 
 
-#: "full": the game as people see it. "planning": for tree search only, under a third of the
-#: steps: a coarser solver (2 iterations) and exactly 6 steps, no rest test.
-#: Bodies still falling at the cap stop where they are (every move starts from rest), so a
-#: planner's board may hang a little looser than the real one; benchmarks/bench_env.py
-#: measures how often the two agree. (A kinematic drop without physics was tried: without
-#: rolling, piles grow into loose towers.)
+#: "full": the game as people see it. "planning": for tree search only, about a third of the
+#: steps: a coarser solver (2 iterations) and 5 steps, no rest test, then up to 24 more while an
+#: item is over a row above the playfield's top and still moving (>= 40 px/s). Bodies still
+#: falling at the cap stop where they are (every move starts from rest), so a planner's board
+#: hangs a little looser than the real one; benchmarks/bench_env.py measures how often the two
+#: agree. Without the overflow steps (6 fixed steps, before 2026-12-13) falling columns never
+#: caught up: over 40 random moves the pile grew 8 rows above the top on average (full fidelity:
+#: half a row below it), and on a full 5 x 5 board every target ended out of the taps' reach.
+#: (A kinematic drop without physics was tried: without rolling, piles grow into loose towers;
+#: one with rolling cost more in Python than the steps it saved.)
 FIDELITIES: dict[str, SettleSettings] = {
     "full": SettleSettings(dt=1 / 30, iterations=5, rest_speed=15.0, min_steps=2, max_steps=90),
-    "planning": SettleSettings(dt=1 / 30, iterations=2, rest_speed=0.0, min_steps=6, max_steps=6),
+    "planning": SettleSettings(
+        dt=1 / 30,
+        iterations=2,
+        rest_speed=0.0,
+        min_steps=5,
+        max_steps=5,
+        overflow_steps=24,
+        overflow_speed=40.0,
+    ),
 }
 INITIAL = SettleSettings(dt=1 / 30, iterations=8, rest_speed=5.0, min_steps=5, max_steps=300)
 
@@ -220,6 +238,16 @@ class Pile:
                 v = self._velocities()
                 if v.max() < limit and v.min() > -limit:
                     break
+        extra = settings.overflow_steps
+        if extra:
+            top = self.height + 2 * RADIUS
+            while extra and self.read_positions()[:, 1].max() > top:
+                v = self._velocities()
+                if v.max() < settings.overflow_speed and v.min() > -settings.overflow_speed:
+                    break
+                step(settings.dt)
+                steps += 1
+                extra -= 1
         self.steps_taken = steps
         pos = self.read_positions()
         # A body squeezed out of the box by a violent blast (never seen with thick walls,

@@ -134,3 +134,30 @@ def test_drl_variants_sample_rollouts_from_a_ppo_policy(tmp_path):
     row = play_run(spec, level=1, seed=3)
     assert row == {**play_run(spec, level=1, seed=3), "wall_s": row["wall_s"]}
     assert row["moves_used"] >= 1
+
+
+@pytest.mark.parametrize("obs_mode", ["compact", "rgb"])
+def test_numpy_policy_head_gives_torchs_logits(obs_mode):
+    torch = pytest.importorskip("torch")
+    from sbi_churn.agents.networks import ActorCritic, NumpyPolicyHead
+
+    shape = (11, 16, 16) if obs_mode == "compact" else (84, 84, 3)
+    torch.manual_seed(0)
+    agent = ActorCritic(shape, 12, 1024, hidden=32, obs_mode=obs_mode).eval()
+    for p in agent.parameters():  # orthogonal init leaves biases 0 and the head tiny
+        p.data.normal_(0.0, 0.3)
+    rng = np.random.default_rng(0)
+    if obs_mode == "compact":
+        image = rng.random(shape).astype(np.float32)
+    else:
+        image = rng.integers(0, 256, shape).astype(np.uint8)
+    vector = rng.random(12).astype(np.float32)
+    head = NumpyPolicyHead(agent)
+    with torch.no_grad():
+        expected = agent(torch.as_tensor(image)[None], torch.as_tensor(vector)[None])[0][0]
+    got = head(image, vector)
+    assert got.shape == (1024,) and got.dtype == np.float32
+    # float32 sums in another order: agreement to a few ulps of the logits' scale
+    np.testing.assert_allclose(
+        got, expected.numpy(), rtol=1e-4, atol=1e-4 * float(expected.abs().max())
+    )
