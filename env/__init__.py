@@ -20,11 +20,12 @@ object between fidelities; snapshots are fidelity-free). ``BlastPuzzleEnv`` also
 ``Box(0, 1, (11, 16, 16), float32)``, channels first; ``vector`` is ``Box(0, 1, (12,))``.
 ``generate_ladder``'s ``seed`` defaults to the committed ladder's ``LADDER_SEED``.
 
-Planning fidelity (:data:`.physics.FIDELITIES`): the same game with 6 physics steps of a
-2-iteration solver per move instead of settling to rest (~20 steps of 5 iterations). It
-predicts full fidelity's outcome of the next move about 7 times in 10 (goal units alone about
-8 in 10; ``benchmarks/bench_env.py``). Snapshots, restores and bit-identical replays hold
-at both fidelities.
+Planning fidelity (:data:`.physics.FIDELITIES`): the same game with 3 physics steps of 1/20 s
+and a 3-iteration solver per move (plus up to 24 while an item hangs over a row above the
+top), instead of settling to rest (~20 steps of 1/30 s, 5 iterations). From a full-fidelity
+state it predicts full fidelity's outcome of the next move about 7 times in 10 (goal units
+alone about 6 in 7; ``benchmarks/bench_env.py``). Snapshots, restores and bit-identical
+replays hold at both fidelities.
 """
 
 from __future__ import annotations

@@ -66,7 +66,10 @@ class GameSnapshot:
 
     ``pos`` ``(n, 2)`` px; ``kind``, ``color``, ``hp``, ``aux`` ``(n,)`` int8 (see
     :mod:`~sbi_churn.env.effects`); ``progress`` ``(n_goals,)`` uncapped goal units done;
-    ``rng_state`` the generator's ``bit_generator.state``.
+    ``rng_state`` the generator's ``bit_generator.state``. ``derived``: what the game had
+    already computed from these arrays (touching pairs, group labels, target mask, tap items;
+    any may be None), so a restore does not compute it again; read-only, never part of the
+    state's meaning.
     """
 
     pos: np.ndarray
@@ -79,6 +82,7 @@ class GameSnapshot:
     passed: bool
     done: bool
     rng_state: dict
+    derived: tuple | None = None
 
 
 class BlastGame:
@@ -155,7 +159,18 @@ class BlastGame:
             self.passed,
             self.done,
             self.rng.bit_generator.state,
+            self._derived(),
         )
+
+    def _derived(self) -> tuple | None:
+        """The cached ``(pairs, labels, targets, taps)`` of the current state, read-only
+        (shared between the game and its snapshots, so they must never be written)."""
+        if self._labels is None:
+            return None
+        for a in (self._pairs, self._labels, self._targets, self._taps):
+            if a is not None:
+                a.setflags(write=False)
+        return (self._pairs, self._labels, self._targets, self._taps)
 
     def restore(
         self, snapshot: GameSnapshot, seed: int | None = None, *, reseed: int | None = None
@@ -174,6 +189,8 @@ class BlastGame:
         else:
             self.rng = np.random.default_rng(seed)
         self._labels = self._targets = self._taps = None
+        if s.derived is not None:
+            self._pairs, self._labels, self._targets, self._taps = s.derived
 
     @property
     def goals_cleared(self) -> int:

@@ -57,24 +57,25 @@ class SettleSettings:
     overflow_speed: float = 15.0
 
 
-#: "full": the game as people see it. "planning": for tree search only, about a third of the
-#: steps: a coarser solver (2 iterations) and 5 steps, no rest test, then up to 24 more while an
-#: item is over a row above the playfield's top and still moving (>= 40 px/s). Bodies still
-#: falling at the cap stop where they are (every move starts from rest), so a planner's board
-#: hangs a little looser than the real one; benchmarks/bench_env.py measures how often the two
-#: agree. Without the overflow steps (6 fixed steps, before 2026-12-13) falling columns never
-#: caught up: over 40 random moves the pile grew 8 rows above the top on average (full fidelity:
-#: half a row below it), and on a full 5 x 5 board every target ended out of the taps' reach.
-#: (A kinematic drop without physics was tried: without rolling, piles grow into loose towers;
-#: one with rolling cost more in Python than the steps it saved.)
+#: "full": the game as people see it. "planning": for tree search only, about a quarter of the
+#: steps: 3 steps of 1/20 s with a coarser solver (3 iterations), no rest test, then up to 24
+#: more while an item is over a row above the playfield's top and still moving (>= 40 px/s).
+#: Bodies still falling at the cap stop where they are (every move starts from rest), so a
+#: planner's board hangs a little looser than the real one; benchmarks/bench_env.py measures
+#: how often the two agree. Before 2026-12-13 planning was 6 fixed steps of 1/30 s with 2
+#: iterations: falling columns never caught up, and over 40 random moves the pile grew 8 rows
+#: above the top on average (full fidelity: half a row below it; now half a row above); on a
+#: full 5 x 5 board every target ended out of the taps' reach. (A kinematic drop without
+#: physics was tried: without rolling, piles grow into loose towers; one with rolling cost
+#: more in Python than the steps it saved.)
 FIDELITIES: dict[str, SettleSettings] = {
     "full": SettleSettings(dt=1 / 30, iterations=5, rest_speed=15.0, min_steps=2, max_steps=90),
     "planning": SettleSettings(
-        dt=1 / 30,
-        iterations=2,
+        dt=1 / 20,
+        iterations=3,
         rest_speed=0.0,
-        min_steps=5,
-        max_steps=5,
+        min_steps=3,
+        max_steps=3,
         overflow_steps=24,
         overflow_speed=40.0,
     ),
@@ -121,20 +122,22 @@ def _body_writer(space: pymunk.Space, buf: pb.Buffer):
     return write
 
 
-class _VelocityReader:
-    """``() -> (2 * n_records,) float64`` velocities of all bodies, through one reused cffi
-    struct and numpy view (pymunk.batch builds both anew on every call, ~15 µs; this ~3 µs).
+class _BodyReader:
+    """``() -> (2 * n_records,) float64`` one field (velocities or positions) of all bodies,
+    through one reused cffi struct and numpy view (pymunk.batch builds both anew on every
+    call, ~15 µs; this ~3 µs). The view is overwritten by the next call: copy what you keep.
     Falls back to ``pymunk.batch.get_space_bodies`` if pymunk's internals differ."""
 
-    def __init__(self, space: pymunk.Space) -> None:
+    def __init__(self, space: pymunk.Space, field: pb.BodyFields = _F.VELOCITY) -> None:
         self.space = space
+        self.field = field
         self.buf = pb.Buffer()
-        pb.get_space_bodies(space, _F.VELOCITY, self.buf)  # sizes the array once
+        pb.get_space_bodies(space, field, self.buf)  # sizes the array once
         try:
             from pymunk._chipmunk import ffi, lib
 
             self._data = ffi.new("pmBatchedData *")
-            self._data.fields = _F.VELOCITY.value
+            self._data.fields = field.value
             self._data.floatArray = self.buf._float_arr
             self._data.intArray = self.buf._int_arr
             self._each, self._raw = lib.cpSpaceEachBody, space._space
@@ -152,7 +155,7 @@ class _VelocityReader:
             self._each(self._raw, self._iter, self._data)
             return self._view
         self.buf.clear()  # pragma: no cover
-        pb.get_space_bodies(self.space, _F.VELOCITY, self.buf)  # pragma: no cover
+        pb.get_space_bodies(self.space, self.field, self.buf)  # pragma: no cover
         return np.frombuffer(self.buf.float_buf(), dtype=np.float64)  # pragma: no cover
 
 
@@ -191,7 +194,6 @@ class Pile:
             shape.friction = FRICTION
             space.add(body, shape)
         self.space = space
-        self._read = pb.Buffer()
         self._write = pb.Buffer()
         # Batch records come in native order: the dynamic bodies as added, then the static body
         # (it has shapes). One extra record keeps the static body where it is (origin, at rest).
@@ -203,14 +205,12 @@ class Pile:
         self.steps_taken = 0  # physics steps of the last settle (benchmarks read it)
         space.step(1 / 30)  # flushes pymunk's checks of newly added bodies
         self._step = _direct_step(space)
-        self._velocities = _VelocityReader(space)
+        self._velocities = _BodyReader(space, _F.VELOCITY)
+        self._positions = _BodyReader(space, _F.POSITION)
 
     def read_positions(self) -> np.ndarray:
         """Positions of all bodies, ``(n, 2)`` float64, a fresh array."""
-        self._read.clear()
-        pb.get_space_bodies(self.space, _F.POSITION, self._read)
-        flat = np.frombuffer(self._read.float_buf(), dtype=np.float64)
-        return flat.reshape(-1, 2)[: self.n].copy()
+        return self._positions().reshape(-1, 2)[: self.n].copy()
 
     def _put(self, positions: np.ndarray) -> None:
         """Write every body's position, at rest (velocities were zeroed in ``__init__``)."""
@@ -241,7 +241,7 @@ class Pile:
         extra = settings.overflow_steps
         if extra:
             top = self.height + 2 * RADIUS
-            while extra and self.read_positions()[:, 1].max() > top:
+            while extra and self._positions()[1 : 2 * self.n : 2].max() > top:
                 v = self._velocities()
                 if v.max() < settings.overflow_speed and v.min() > -settings.overflow_speed:
                     break
@@ -252,7 +252,9 @@ class Pile:
         pos = self.read_positions()
         # A body squeezed out of the box by a violent blast (never seen with thick walls,
         # kept as a guard) goes back inside; the next move's physics resolves any overlap.
-        np.clip(pos[:, 0], RADIUS, self.width - RADIUS, out=pos[:, 0])
+        # minimum/maximum: np.clip's Python overhead, same values
+        x = pos[:, 0]
+        np.minimum(np.maximum(x, RADIUS, out=x), self.width - RADIUS, out=x)
         np.maximum(pos[:, 1], RADIUS, out=pos[:, 1])
         return pos
 
