@@ -112,9 +112,15 @@ def forecast(
     out_dir = Path(out)
     others = _comparison_predictors(compare)
     if not runs_paths:
-        runs_paths = tuple(str(p) for p in sorted(BUNDLED.glob("runs_*.parquet")))
-        if not runs_paths:
-            raise SbiChurnError(f"{BUNDLED}: no bundled Runs tables; pass --runs.")
+        # The agent's own runs, and PPO's for F3P's best-run features; the bundled folder also
+        # holds other tables (the MCTS variants on the hardest levels) that must not mix in.
+        wanted = dict.fromkeys([agent, "ppo"] if feature_set == "F3P" else [agent])
+        missing = [a for a in wanted if not (BUNDLED / f"runs_{a}.parquet").is_file()]
+        if missing:
+            raise SbiChurnError(
+                f"{BUNDLED}: no bundled Runs table for {', '.join(missing)}; pass --runs."
+            )
+        runs_paths = tuple(str(BUNDLED / f"runs_{a}.parquet") for a in wanted)
     human_path = human_path or str(BUNDLED / "human.csv")
     steps = tqdm(total=4, desc="forecast", unit="step", disable=None)
     steps.set_postfix_str("features")
