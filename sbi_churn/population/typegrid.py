@@ -20,7 +20,7 @@ tolerates ``m`` failures makes at most ``m + 1`` attempts, so with ``Q_k = prod_
 
 The sums over ``k`` are cumulative sums along the attempt axis, and the persistence axis *is* the
 attempt axis (``m`` failures tolerated reads entry ``m``), so one pass over a
-``(skill, level, attempt)`` array gives every type.
+``(skill, attempt, level)`` array gives every type.
 
 Who plays level ``l``: the share of type ``(s, m, b)`` is ``w0 * prod_{j<l} S_j``. Because ``b``
 enters every survival factor as ``(1 - b)``, the share factorises into a ``(s, m)`` part
@@ -147,10 +147,6 @@ def persistence_pmf(median, sd, max_failures: int, xp=jnp):
     return cum[1:] - cum[:-1]
 
 
-def _cumsum(x, axis):
-    return jax.lax.associative_scan(jnp.add, x, axis=axis)
-
-
 def _cumprod(x, axis):
     return jax.lax.associative_scan(jnp.multiply, x, axis=axis)
 
@@ -182,33 +178,36 @@ def level_rates(difficulty, params: PopulationParams, grid: TypeGrid = DEFAULT_G
     dtype = difficulty.dtype
     attempt = jnp.arange(grid.n_attempts, dtype=dtype)  # k - 1
     skill = params.skill_sd * jnp.asarray(z_nodes, dtype=dtype)
-    # logits[s, l, k]: attempt k+1 of a skill-s player on level l.
+    # Layout (skill, attempt, level): the level axis, the longest, is the innermost, so the
+    # elementwise work vectorises and the sums over earlier attempts and earlier levels are
+    # matrix products with constant triangular 0/1 matrices (cheap GEMMs on CPU, and their
+    # gradients are GEMMs too); together about twice as fast as scans along other layouts.
     logits = (
         skill[:, None, None]
-        + params.learning_rate * attempt[None, None, :]
-        - difficulty[None, :, None]
+        + params.learning_rate * attempt[None, :, None]
+        - difficulty[None, None, :]
     ) / params.temperature
-    # Probability space with log-depth scans: on CPU this is several times cheaper than
-    # log-sigmoids and jnp.cumsum (a reduce-window there), and nothing underflows harmfully.
     fail = jax.nn.sigmoid(-logits)  # 1 - p_k
-    q = _cumprod(fail, axis=-1)  # Q_k: every attempt up to k failed = P(fail out | m = k-1)
-    q_before = jnp.concatenate([jnp.ones_like(q[..., :1]), q[..., :-1]], axis=-1)  # Q_{k-1}
-    inv_pass = _cumsum((q_before - q) / (attempt + 1.0), axis=-1)  # E[1/A 1{pass} | m]
+    q = _cumprod(fail, axis=1)  # Q_k: every attempt up to k failed = P(fail out | m = k-1)
+    q_before = jnp.concatenate([jnp.ones_like(q[:, :1]), q[:, :-1]], axis=1)  # Q_{k-1}
+    upto = jnp.asarray(np.tril(np.ones((grid.n_attempts, grid.n_attempts))), dtype=dtype)
+    # inv_pass[s, m, l] = sum_{k <= m} (Q_{k-1} - Q_k) / k = E[1/A 1{pass} | m]
+    inv_pass = jnp.einsum("mk,skl->sml", upto, (q_before - q) / (attempt + 1.0)[:, None])
     log_pass = jnp.log1p(-jnp.minimum(q, 1.0 - 1e-7))
-    # Survivor shares: exclusive cumulative sum of log P(pass) over earlier levels.
-    log_surv = _cumsum(log_pass, axis=1) - log_pass
-    log_surv = log_surv - jnp.max(log_surv, axis=(0, 2), keepdims=True)
+    # Survivor shares: exclusive sum of log P(pass) over earlier levels j < l.
+    earlier = jnp.asarray(np.triu(np.ones((n_levels, n_levels)), 1), dtype=dtype)
+    log_surv = log_pass @ earlier
+    log_surv = log_surv - jnp.max(log_surv, axis=(0, 1), keepdims=True)
     w0 = (
         jnp.asarray(w_nodes, dtype=dtype)[:, None, None]
         * persistence_pmf(params.persistence_median, params.persistence_sd, grid.max_failures)[
-            None, None, :
+            None, :, None
         ]
     )
     w = w0 * jnp.exp(log_surv)
-    w = w / jnp.sum(w, axis=(0, 2), keepdims=True)
-    fail_out = q
-    pass_rate = jnp.sum(w * inv_pass, axis=(0, 2))
-    p_fail_out = jnp.sum(w * fail_out, axis=(0, 2))
+    w = w / jnp.sum(w, axis=(0, 1), keepdims=True)
+    pass_rate = jnp.sum(w * inv_pass, axis=(0, 1))
+    p_fail_out = jnp.sum(w * q, axis=(0, 1))
     alpha, beta = boredom_params(params.boredom_mean, params.boredom_concentration)
     level_index = jnp.arange(n_levels, dtype=difficulty.dtype)  # l - 1
     boredom = alpha / (alpha + beta + level_index)
