@@ -161,3 +161,48 @@ def test_numpy_policy_head_gives_torchs_logits(obs_mode):
     np.testing.assert_allclose(
         got, expected.numpy(), rtol=1e-4, atol=1e-4 * float(expected.abs().max())
     )
+
+
+#: Decisions of the MCTS players on the blast game, recorded at e30e1c4 (the planning fidelity
+#: and search the benchmark's MCTS runs use): a speed change must leave them unchanged.
+GOLDEN_DECISIONS = {
+    "mcts-vanilla": "2ccccf539014d4bce94ad81caeb9081aa84bbeefe9a3338fe4c5c662305c62d2",
+    "mcts-drl-myopic": "c7115e0c83d1578db124b2c169cfe1b6bee6697ee9b526765925a494a3b56978",
+}
+
+
+def _decisions_fingerprint(variant: str) -> str:
+    import hashlib
+    from dataclasses import replace
+
+    pytest.importorskip("pymunk")
+    from sbi_churn.agents.players import AgentSpec, drl_rollout_policy
+    from sbi_churn.env import BlastGame, ladder
+
+    config = replace(VARIANTS[variant], iterations=20)
+    rollout = None
+    if config.rollout_policy == "drl":
+        pytest.importorskip("torch")
+        from pathlib import Path
+
+        folder = Path(__file__).resolve().parents[1] / "agents" / "checkpoints" / "ppo_ladder"
+        spec = AgentSpec(variant, checkpoint=str(folder))
+        rollout = drl_rollout_policy(spec)
+    level = ladder()[29]
+    game = BlastGame(level, seed=1)
+    planner = MCTS(BlastGame(level, seed=2, fidelity="planning"), config, rollout, seed=3)
+    h = hashlib.sha256()
+    for _ in range(2):
+        action = planner.plan(game)
+        tree = planner.tree
+        kids = tree.expanded_children(0)
+        h.update(repr((action, tree.action[kids].tolist(), tree.visits[kids].tolist())).encode())
+        h.update(tree.value_sum[kids].tobytes())
+        game.step(action)
+        planner.advance(action, game)
+    return h.hexdigest()
+
+
+@pytest.mark.parametrize("variant", sorted(GOLDEN_DECISIONS))
+def test_mcts_decisions_on_the_blast_game_match_their_recorded_fingerprints(variant):
+    assert _decisions_fingerprint(variant) == GOLDEN_DECISIONS[variant]

@@ -9,8 +9,10 @@ observations (84 x 84 RGB frame, compact grid, vector). They were recorded befor
 speed work on the game (commit a031605). Bytes of floats are those of this machine's numpy
 and pymunk builds: on another platform a mismatch may be rounding, not a changed game.
 
-Planning fidelity is free to change (it is only the planner's model of the game) and is not
-checked here.
+Planning fidelity may change by decision (it is only the planner's model of the game), but
+not by accident: the MCTS runs of the benchmark were started on the planning fidelity of
+commit e30e1c4, whose trajectories ``GOLDEN_PLANNING`` records. A change meant to alter
+planning must say so and re-record them (run this file as a script).
 """
 
 from __future__ import annotations
@@ -75,9 +77,19 @@ def _canon(info: dict) -> list:
     return out
 
 
-def fingerprint(level_index: int, seed: int, policy: str, observe: bool = False) -> str:
-    """SHA-256 of ``MOVES`` full-fidelity moves of ``policy`` (see the module docstring)."""
-    game = BlastGame(ladder()[level_index - 1], seed=seed, move_budget=10_000)
+#: Planning fidelity, recorded at e30e1c4 (3 steps of 1/20 s plus overflow steps).
+GOLDEN_PLANNING = {
+    (24, 8, "random"): "5f4c0e32e7c61c8dfc214c48805d6a81251461bd55d63cbba5541306fda7f6e3",
+    (96, 9, "any_tap"): "ca3dc5a62ba9f50a6dfdc1ff1215a5ab6b1a5a2082b24941b7c4171280e6cc50",
+    (140, 10, "goal_greedy"): "bcd21527ee76b520e8ae15557c5d96926b4aed9781bf2f882841347849d7c004",
+}
+
+
+def fingerprint(
+    level_index: int, seed: int, policy: str, observe: bool = False, fidelity: str = "full"
+) -> str:
+    """SHA-256 of ``MOVES`` moves of ``policy`` at ``fidelity`` (see the module docstring)."""
+    game = BlastGame(ladder()[level_index - 1], seed=seed, move_budget=10_000, fidelity=fidelity)
     rng = np.random.default_rng(1000 + seed)
     h = hashlib.sha256()
     for b in _board_bytes(game):
@@ -111,8 +123,35 @@ def test_full_fidelity_observations_match_their_recorded_fingerprints(key):
     assert fingerprint(*key, observe=True) == GOLDEN_OBS[key]
 
 
-if __name__ == "__main__":  # prints the table to paste above when a change is intended
+@pytest.mark.parametrize("key", sorted(GOLDEN_PLANNING))
+def test_planning_fidelity_trajectories_match_their_recorded_fingerprints(key):
+    assert fingerprint(*key, fidelity="planning") == GOLDEN_PLANNING[key]
+
+
+@pytest.mark.parametrize("fidelity", ["full", "planning"])
+def test_taps_replayed_from_a_restored_snapshot_give_the_same_moves(fidelity):
+    # A snapshot carries the labels and masks already computed; restoring it must not change
+    # what the same taps do next.
+    game = BlastGame(ladder()[76], seed=2, move_budget=10_000, fidelity=fidelity)
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        game.step(random_policy(game, rng))
+    game.legal_actions(), game.action_mask()  # computed before the snapshot, so carried
+    snap = game.snapshot()
+    taps, first = [], []
+    for _ in range(4):
+        taps.append(random_policy(game, rng))
+        first.append((_canon(game.step(taps[-1])[2]), game.pos.copy()))
+    game.restore(snap)
+    for tap, (info, pos) in zip(taps, first, strict=True):
+        assert _canon(game.step(tap)[2]) == info
+        np.testing.assert_array_equal(game.pos, pos)
+
+
+if __name__ == "__main__":  # prints the tables to paste above when a change is intended
     for key in GOLDEN:
         print(f"    {key!r}: {fingerprint(*key)!r},")
     for key in GOLDEN_OBS:
         print(f"    {key!r}: {fingerprint(*key, observe=True)!r},")
+    for key in GOLDEN_PLANNING:
+        print(f"    {key!r}: {fingerprint(*key, fidelity='planning')!r},")
