@@ -15,12 +15,16 @@ Prints, for a random policy over ladder levels:
   fidelity gives: from a full-fidelity state, both fidelities play the same tap ``a``, then
   the same tap ``b``; the outcome of ``b`` (bubbles popped, goal units cleared) is compared;
 - the goal units a 10-move goal-greedy rollout clears from the same snapshots at each
-  fidelity (the bias a planner's rollouts carry).
+  fidelity (the bias a planner's rollouts carry);
+- how high the pile stands over long play at each fidelity: rows (``2 R``) of the highest
+  item above the playfield's top over 40 random moves per level (a coarse settle that lets
+  columns hang grows towers out of the taps' reach; full fidelity is the reference).
 
 Targets on an idle core: >= 300 full moves/s with observations, >= 1 500 planning moves/s,
 snapshot <= 50 us, restore <= 1.5 ms. All times are CPU time of this process
 (``time.process_time``), so other jobs on a shared machine do not count; cache contention
-still slows everything a little, the physics bound alike.
+still slows everything a little, the physics bound alike. numpy's BLAS runs one thread (as
+the playtest runner's players do).
 """
 
 from __future__ import annotations
@@ -196,6 +200,24 @@ def rollout_bias(levels, starts_per_level: int = 4, seeds: int = 3, depth: int =
     return out
 
 
+def pile_height(levels, moves_per_level: int = 40) -> dict[str, tuple[float, float]]:
+    """Per fidelity, the mean and 90th percentile over moves of the highest item's height above
+    the playfield's top, in rows (``2 R``), over random play from each level's start."""
+    from sbi_churn.env.physics import RADIUS
+
+    out = {}
+    for fidelity in ("full", "planning"):
+        rows = []
+        for level in levels:
+            game = BlastGame(level, seed=1, move_budget=moves_per_level, fidelity=fidelity)
+            rng = np.random.default_rng(0)
+            while not game.done:
+                game.step(random_policy(game, rng))
+                rows.append((game.pos[:, 1].max() - game.height) / (2 * RADIUS))
+        out[fidelity] = (float(np.mean(rows)), float(np.quantile(rows, 0.9)))
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--moves", type=int, default=600, help="moves per fidelity, in all")
@@ -205,6 +227,11 @@ def main() -> None:
     args = parser.parse_args()
     if args.pin:  # the game is single-threaded either way; pinning hurts on a busy machine
         _pin_one_core()
+    from sbi_churn.agents import players
+
+    if hasattr(players, "one_blas_thread"):  # absent before the speed work (baseline runs)
+        players.one_blas_thread()
+    print(f"load average {' '.join(f'{x:.1f}' for x in os.getloadavg())} ({os.cpu_count()} cores)")
     numbers = [int(x) for x in args.levels.split(",")]
     all_levels = ladder()
     levels = [all_levels[i - 1] for i in numbers]
@@ -237,6 +264,11 @@ def main() -> None:
     print(
         "10-move goal-greedy rollouts, goal units cleared: "
         + ", ".join(f"{k} {m:.1f} +- {se:.1f}" for k, (m, se) in bias.items())
+    )
+    height = pile_height(levels)
+    print(
+        "highest item above the top over 40 random moves (rows, mean / 90th percentile): "
+        + ", ".join(f"{k} {m:.2f} / {q:.2f}" for k, (m, q) in height.items())
     )
     print(
         "targets (idle core): full >= 300/s, planning >= 1500/s, snapshot <= 50 us, "

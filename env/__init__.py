@@ -23,8 +23,8 @@ object between fidelities; snapshots are fidelity-free). ``BlastPuzzleEnv`` also
 Planning fidelity (:data:`.physics.FIDELITIES`): the same game with 3 physics steps of 1/20 s
 and a 3-iteration solver per move (plus up to 24 while an item hangs over a row above the
 top), instead of settling to rest (~20 steps of 1/30 s, 5 iterations). From a full-fidelity
-state it predicts full fidelity's outcome of the next move about 7 times in 10 (goal units
-alone about 6 in 7; ``benchmarks/bench_env.py``). Snapshots, restores and bit-identical
+state it predicts full fidelity's outcome of the next move about 3 times in 4 (goal units
+alone about 5 in 6; ``benchmarks/bench_env.py``). Snapshots, restores and bit-identical
 replays hold at both fidelities.
 """
 
