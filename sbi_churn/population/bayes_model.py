@@ -9,7 +9,7 @@ them) and telemetry on a subset ``O`` of the levels::
     eps_l   ~ Normal(0, 1),  l = 1..L           difficulty_eps
     skill_sd              ~ LogNormal(log 1, 0.5)
     c       = sqrt(1 + pi skill_sd^2 / 8)
-    d_l     = c (a + x_l . beta + sd_d eps_l)   difficulty         (non-centred)
+    d_l     = c (a + x_l . beta + sd_d eps_l)   difficulty
     learning_rate         ~ LogNormal(log 0.1, 1),   g = c learning_rate
     persistence_median    ~ LogNormal(log 5, 1)
     persistence_sd        ~ LogNormal(log 0.8, 0.5)
@@ -17,6 +17,19 @@ them) and telemetry on a subset ``O`` of the levels::
     boredom_concentration ~ LogNormal(log 20, 1.5)
 
     (pass_l, churn_l) = level_rates(d, population)     the exact mean field (typegrid.py)
+
+How NUTS sees the difficulties (the same model either way): a level with telemetry is sampled
+*centred*, as its marginal difficulty ``delta_l = a + x_l . beta + sd_d eps_l ~ Normal(a + x_l .
+beta, sd_d)`` (site ``difficulty_level``); a level without is sampled *non-centred*, as
+``eps_l ~ Normal(0, 1)`` (site ``difficulty_free``); ``difficulty_eps`` is recorded for every
+level. Telemetry of ~10^3-10^5 players pins ``delta_l`` to about 0.1-0.2 whatever ``a``,
+``beta`` and ``sd_d`` are, so centred levels are nearly independent of the hyperparameters a
+posteriori, while their ``eps_l = (delta_l - a - x_l . beta) / sd_d`` would be tied to all of
+them, with a curvature that changes with ``sd_d`` (a funnel no constant mass matrix fits). A level
+without telemetry is the opposite case: its ``eps_l`` is exactly its prior. Measured on 30
+simulated levels (1 chain, 400 warm-up + 300 draws, dense mass): the smallest bulk ESS of a
+global parameter went from 21 (all non-centred, one divergence) to 86 (centred where observed,
+none), at the same ~30 leapfrog steps per draw.
 
     pass_precision  kappa_p ~ LogNormal(log 100, 1.5)
     churn_precision kappa_c ~ LogNormal(log 300, 1.5)
@@ -44,9 +57,7 @@ Why these priors:
 * ``difficulty_coef``: features are standardised, so one unit of a coefficient is one standard
   deviation of the feature; Normal(0, 1) allows strong effects and shrinks useless features.
 * ``difficulty_sd``: HalfNormal(1): what features cannot explain is at most of the order of the
-  whole difficulty spread. Non-centred: exact geometry for the levels without telemetry (many
-  in a held-out fold, where ``eps`` is its prior); for levels with strong telemetry ``eps`` is
-  linearly tied to ``a`` and ``beta``, which the dense mass matrix of the sampler absorbs.
+  whole difficulty spread. (Centred where observed, non-centred where not: see above.)
 * ``skill_sd``: LogNormal(0, 0.5): players differ by about as much as one attempt's noise,
   within a factor of 3 either way.
 * ``learning_rate``: LogNormal(log 0.1, 1): skill gained per failed attempt is small (0.01-0.7
@@ -148,6 +159,7 @@ def population_model(
     players=None,
     *,
     grid: TypeGrid = DEFAULT_GRID,
+    centred: bool = True,
 ):
     """NumPyro model of per-level pass and churn rates (see the module docstring for the math).
 
@@ -165,6 +177,11 @@ def population_model(
         Players who tried each observed level, shape ``(n_obs,)``, or ``None``.
     grid:
         The type grid of the mean field.
+    centred:
+        Sample the observed levels' marginal difficulty ``a + x_l . beta + sd_d eps_l``
+        directly (site ``difficulty_level``) rather than ``eps_l``; unobserved levels are
+        always non-centred (site ``difficulty_free``). ``difficulty_eps`` is recorded for every
+        level either way. The two parameterisations are the same model.
     """
     features = jnp.asarray(features)
     n_levels, n_features = features.shape
@@ -174,16 +191,32 @@ def population_model(
     intercept = numpyro.sample("difficulty_intercept", dist.Normal(0.0, 2.0))
     coef = numpyro.sample("difficulty_coef", dist.Normal(0.0, 1.0).expand([n_features]).to_event(1))
     sd_d = numpyro.sample("difficulty_sd", dist.HalfNormal(1.0))
-    with numpyro.plate("level", n_levels):
-        eps = numpyro.sample("difficulty_eps", dist.Normal(0.0, 1.0))
+    mean_d = intercept + features @ coef
+    observed = np.zeros(n_levels, dtype=bool)
+    observed[np.asarray(observed_levels)] = centred
+    # Centred where telemetry pins the level down (its difficulty is then nearly independent
+    # of a, beta and sd_d a posteriori), non-centred where it does not (eps is its prior).
+    marginal = jnp.zeros(n_levels, dtype=mean_d.dtype)
+    eps = jnp.zeros(n_levels, dtype=mean_d.dtype)
+    if observed.any():
+        idx = np.flatnonzero(observed)
+        with numpyro.plate("centred_level", idx.size):
+            level_d = numpyro.sample("difficulty_level", dist.Normal(mean_d[idx], sd_d))
+        marginal = marginal.at[idx].set(level_d)
+        eps = eps.at[idx].set((level_d - mean_d[idx]) / sd_d)
+    if not observed.all():
+        idx = np.flatnonzero(~observed)
+        with numpyro.plate("free_level", idx.size):
+            free = numpyro.sample("difficulty_free", dist.Normal(0.0, 1.0))
+        marginal = marginal.at[idx].set(mean_d[idx] + sd_d * free)
+        eps = eps.at[idx].set(free)
+    numpyro.deterministic("difficulty_eps", eps)
     skill_sd = numpyro.sample("skill_sd", dist.LogNormal(0.0, 0.5))
     # Marginal units: E_s[sigmoid(s - d)] ~ sigmoid(-d / c) with c = sqrt(1 + pi skill_sd^2 / 8)
     # (the probit approximation), so scaling by c keeps a level's average pass probability
     # fixed while skill_sd moves, which removes the banana between skill_sd and difficulty.
     scale = skill_scale(skill_sd)
-    difficulty = numpyro.deterministic(
-        "difficulty", scale * (intercept + features @ coef + sd_d * eps)
-    )
+    difficulty = numpyro.deterministic("difficulty", scale * marginal)
     learning = numpyro.sample("learning_rate", dist.LogNormal(np.log(0.1), 1.0))
 
     population = PopulationParams(
