@@ -324,41 +324,42 @@ class BlastGame:
         self._reshuffle_until_playable()  # no-op (no draw) on a playable board
         t, snapped = self.resolve_tap(action)
         kind, color, pos = self.kind, self.color, self.pos
-        popped = np.zeros(self.n_items, dtype=bool)  # bubbles and balloons popped
-        crate_hit = np.zeros(self.n_items, dtype=bool)
-        remove = np.zeros(self.n_items, dtype=bool)
         made, fired = None, 0
         if kind[t] == fx.BUBBLE:
-            members = self.group_labels() == self.group_labels()[t]
-            c = color[t]
+            labels = self.group_labels()  # cached: resolve_tap computed them
+            members = labels == labels[t]
             near = fx.touched_by(self._pairs, members)
-            popped = members.copy()
-            popped |= near & (kind == fx.BALLOON) & (color == c)
+            popped = members | (near & (kind == fx.BALLOON) & (color == color[t]))
             crate_hit = near & (kind == fx.CRATE)
-            remove = popped.copy()
             made = fx.booster_for(np.count_nonzero(members))
+            removed = popped
         else:
             hit, fired = fx.blast(pos, kind, color, self.aux, self._pairs, t)
             popped = hit & ((kind == fx.BUBBLE) | (kind == fx.BALLOON))
             crate_hit = hit & (kind == fx.CRATE)
-            remove = hit.copy()  # bubbles, balloons and the fired boosters
-        self.hp[crate_hit] -= 1
-        broken = crate_hit & (self.hp <= 0)
-        remove |= broken
-        before = self.goals_cleared
+            removed = hit  # bubbles, balloons and the fired boosters
+        hp = self.hp
+        hp[crate_hit] -= 1
+        broken = crate_hit & (hp <= 0)
+        remove = removed | broken
+        popped_bubbles = popped & (kind == fx.BUBBLE)
+        popped_balloons = popped & (kind == fx.BALLOON)
+        n_broken = np.count_nonzero(broken)
+        n_balloons = np.count_nonzero(popped_balloons)
+        progress, goal_count = self.progress, self._goal_count
+        before = int(np.minimum(progress, goal_count).sum())
         for g, gtype in enumerate(self._goal_type):
             if gtype == "color":
-                of_color = popped & (kind == fx.BUBBLE) & (color == self._goal_color[g])
-                self.progress[g] += np.count_nonzero(of_color)
+                progress[g] += np.count_nonzero(popped_bubbles & (color == self._goal_color[g]))
             elif gtype == "crate":
-                self.progress[g] += np.count_nonzero(broken)
+                progress[g] += n_broken
             else:
-                self.progress[g] += np.count_nonzero(popped & (kind == fx.BALLOON))
+                progress[g] += n_balloons
         info = {
-            "popped": np.count_nonzero(popped & (kind == fx.BUBBLE)),
-            "balloons_popped": np.count_nonzero(popped & (kind == fx.BALLOON)),
+            "popped": np.count_nonzero(popped_bubbles),
+            "balloons_popped": n_balloons,
             "crates_hit": np.count_nonzero(crate_hit),
-            "crates_broken": np.count_nonzero(broken),
+            "crates_broken": n_broken,
             "boosters_fired": fired,
             "booster_made": None,
             "snapped": snapped,
