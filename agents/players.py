@@ -150,11 +150,15 @@ def one_blas_thread() -> None:
 def drl_rollout_policy(spec: AgentSpec):
     """``(game, rng) -> tap`` sampled from the PPO policy, for the DRL MCTS variants.
 
-    The same sampling as :meth:`~sbi_churn.agents.checkpoint.PPOPolicy.act` (Gumbel-max over
-    the masked logits, with the caller's generator), but the logits come from
-    :class:`~sbi_churn.agents.networks.NumpyPolicyHead`: a tenth of torch's cost for one
-    observation, which is what every rollout move pays."""
-    from .networks import MASKED_LOGIT, NumpyPolicyHead
+    The distribution of :meth:`~sbi_churn.agents.checkpoint.PPOPolicy.act` (the softmax of the
+    logits over the taps of ``action_mask()``), drawn with the caller's generator, but cheaper
+    per rollout move: the logits come from
+    :class:`~sbi_churn.agents.networks.NumpyPolicyHead`, and instead of the whole mask (the
+    nearest item of all 1 024 taps) a tap is drawn from the unmasked softmax and redrawn until
+    its nearest item is a target (rejection sampling: accepted taps follow the masked
+    softmax exactly). A trained policy puts ~40 % of its mass on valid taps (15 % at worst
+    over 170 ladder states), so ~2.5 draws a move; after ``_MAX_DRAWS`` the mask is built."""
+    from .networks import NumpyPolicyHead
 
     policy = _policy(spec.checkpoint)
     head = NumpyPolicyHead(policy.agent)
@@ -163,15 +167,34 @@ def drl_rollout_policy(spec: AgentSpec):
 
     def rollout_policy(game: Any, rng: np.random.Generator) -> int:
         obs = observe(spec, game, obs_mode)
-        logits = head(obs["image"], obs["vector"])
-        mask = game.action_mask()
-        if not mask.any():  # every target out of the taps' reach: the taps that snap to one
-            mask = np.zeros_like(mask)
-            mask[game.legal_actions()] = True
-        logits = np.where(mask, logits, np.float32(MASKED_LOGIT))
-        return int(np.argmax(logits + rng.gumbel(size=logits.shape)))
+        logits = head(obs["image"], obs["vector"]).astype(np.float64)
+        cdf = np.cumsum(np.exp(logits - logits.max()))
+        return _masked_draw(game, cdf, rng)
 
     return rollout_policy
+
+
+_MAX_DRAWS = 64
+
+
+def _masked_draw(game: Any, cdf: np.ndarray, rng: np.random.Generator) -> int:
+    """A tap drawn with probability ``diff(cdf)`` restricted to ``game.action_mask()`` (see
+    :func:`drl_rollout_policy`); ``cdf`` ``(n_actions,)`` is the unnormalised cumulative sum."""
+    last = len(cdf) - 1
+    if hasattr(game, "tap_item"):  # the blast game checks one tap at a time
+        targets = game.target_mask()
+        for _ in range(_MAX_DRAWS):
+            tap = min(int(np.searchsorted(cdf, rng.random() * cdf[-1], side="right")), last)
+            if targets[game.tap_item(tap)]:
+                return tap
+    mask = game.action_mask()
+    if not mask.any():  # every target out of the taps' reach: the taps that snap to one
+        mask = np.zeros_like(mask)
+        mask[game.legal_actions()] = True
+    weights = np.diff(cdf, prepend=0.0) * mask
+    return min(
+        int(np.searchsorted(np.cumsum(weights), rng.random() * weights.sum(), "right")), last
+    )
 
 
 def _baseline_policy(spec: AgentSpec):

@@ -237,6 +237,17 @@ class BlastGame:
             self._taps = self._nearest(self._tap_points_x2)
         return self._taps
 
+    def tap_item(self, action: int) -> int:
+        """The item nearest to tap ``action``: ``tap_items()[action]``, without computing the
+        other 1 023 taps when they are not cached (a planner's sampler checks one tap). The
+        one-row product may round differently from the full one in the last bit, so the two
+        can differ only where two items are equally near to within ~1e-12 px^2."""
+        if self._labels is not None and self._taps is not None:
+            return int(self._taps[action])
+        score = self._tap_points_x2[action] @ self.pos.T
+        score += (self.pos * self.pos).sum(1)
+        return int(score.argmin())
+
     def _nearest(self, points_x2: np.ndarray) -> np.ndarray:
         """Nearest item to each point, given ``-2 * points`` ``(m, 2)``: argmin of
         ``|p|^2 - 2 t.p`` by one small matrix product (3x faster than a k-d tree here)."""

@@ -167,7 +167,7 @@ def test_numpy_policy_head_gives_torchs_logits(obs_mode):
 #: and search the benchmark's MCTS runs use): a speed change must leave them unchanged.
 GOLDEN_DECISIONS = {
     "mcts-vanilla": "2ccccf539014d4bce94ad81caeb9081aa84bbeefe9a3338fe4c5c662305c62d2",
-    "mcts-drl-myopic": "c7115e0c83d1578db124b2c169cfe1b6bee6697ee9b526765925a494a3b56978",
+    "mcts-drl-myopic": "a5b6d05e2e6cebdd0c925202d92c8c6d13032efba7609a6df66811fe0b246f7e",
 }
 
 
@@ -206,3 +206,26 @@ def _decisions_fingerprint(variant: str) -> str:
 @pytest.mark.parametrize("variant", sorted(GOLDEN_DECISIONS))
 def test_mcts_decisions_on_the_blast_game_match_their_recorded_fingerprints(variant):
     assert _decisions_fingerprint(variant) == GOLDEN_DECISIONS[variant]
+
+
+def test_drl_rollout_draws_follow_the_policys_masked_softmax():
+    # Rejection sampling from the unmasked softmax must give the masked softmax exactly.
+    pytest.importorskip("pymunk")
+    from sbi_churn.agents.players import _masked_draw
+    from sbi_churn.env import BlastGame, ladder
+    from scipy.stats import chisquare
+
+    game = BlastGame(ladder()[59], seed=0)
+    rng = np.random.default_rng(0)
+    logits = rng.normal(0.0, 2.0, 1024)
+    mask = game.action_mask()
+    p = np.exp(logits - logits.max()) * mask
+    p /= p.sum()
+    cdf = np.cumsum(np.exp(logits - logits.max()))
+    n = 20_000
+    counts = np.bincount([_masked_draw(game, cdf, rng) for _ in range(n)], minlength=1024)
+    assert counts[~mask].sum() == 0  # never a tap that misses every target
+    big = p * n >= 5  # chi-square bins: taps expected 5+ times, the rest pooled
+    observed = np.append(counts[big], counts[~big].sum())
+    expected = np.append(p[big] * n, p[~big].sum() * n)
+    assert chisquare(observed, expected).pvalue > 1e-3
