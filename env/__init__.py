@@ -12,10 +12,11 @@ An open stand-in for the paper's Angry Birds Dream Blast (Roohi et al. 2021, Sec
 - Reference policies (:mod:`.policies`).
 
 Additions beyond the agreed interface: ``BlastGame.reset(seed)``, ``legal_targets()`` (legal
-actions and the item each acts on), ``resolve_tap(a)``, ``tap_items()``, ``group_labels()``,
-``target_mask()``, ``goals_left``, ``goal_counts``, ``moves_left``, ``restore(..., reseed=)``
-as an alias of ``seed``, and a writable ``fidelity`` attribute (a planner may switch one game
-object between fidelities; snapshots are fidelity-free). ``BlastPuzzleEnv`` also takes
+actions and the item each acts on), ``resolve_tap(a)``, ``tap_items()``, ``tap_item(a)``,
+``group_labels()``, ``target_mask()``, ``goals_left``, ``goal_counts``, ``moves_left``,
+``restore(..., reseed=)`` as an alias of ``seed``, and a writable ``fidelity`` attribute (a
+planner may switch one game object between fidelities; snapshots are fidelity-free and carry
+the labels and masks already computed, ``GameSnapshot.derived``). ``BlastPuzzleEnv`` also takes
 ``render_size`` (the people's frame, default 480 px). In compact mode ``image`` is
 ``Box(0, 1, (11, 16, 16), float32)``, channels first; ``vector`` is ``Box(0, 1, (12,))``.
 ``generate_ladder``'s ``seed`` defaults to the committed ladder's ``LADDER_SEED``.
