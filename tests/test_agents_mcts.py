@@ -163,7 +163,7 @@ def test_numpy_policy_head_gives_torchs_logits(obs_mode):
     )
 
 
-#: Decisions of the MCTS players on the blast game, recorded at e30e1c4 (the planning fidelity
+#: Decisions of the MCTS players on the blast game, recorded at c90ab15 (the planning fidelity
 #: and search the benchmark's MCTS runs use): a speed change must leave them unchanged.
 GOLDEN_DECISIONS = {
     "mcts-vanilla": "2ccccf539014d4bce94ad81caeb9081aa84bbeefe9a3338fe4c5c662305c62d2",
