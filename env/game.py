@@ -189,8 +189,9 @@ class BlastGame:
         else:
             self.rng = np.random.default_rng(seed)
         self._labels = self._targets = self._taps = None
-        if s.derived is not None:
-            self._pairs, self._labels, self._targets, self._taps = s.derived
+        derived = getattr(s, "derived", None)  # absent from snapshots pickled before it existed
+        if derived is not None:
+            self._pairs, self._labels, self._targets, self._taps = derived
 
     @property
     def goals_cleared(self) -> int:
