@@ -50,20 +50,25 @@ __all__ = ["CohortConfig", "SkillCurves", "simulate_cohort"]
 class CohortConfig:
     """Trait and behaviour settings of the virtual cohort (see the module docstring)."""
 
+    # Calibrated on the committed skill curves so that the Human table has the paper's game's
+    # magnitudes: pass rates 0.1-0.9 (5 %-95 % quantiles about 0.21-0.89), churn 0.4 %-3.6 %
+    # per level (5 %-95 %) with spikes at the hardest levels, about one player in eight
+    # reaching level 168. The human-like policy is the weaker player at skill 0, so the cohort
+    # sits below it; tolerant, slowly frustrated players keep spike-level churn near 15 %.
     n_players: int = 95_266
-    skill_mean: float = 0.0
+    skill_mean: float = -1.5
     skill_sd: float = 1.0
-    tolerance_median: float = 6.0
-    tolerance_sd: float = 0.5
-    frustration_scale: float = 1.5
-    frustration_quit_max: float = 0.12
-    frustration_carry: float = 0.5
-    boredom_max: float = 0.02
+    tolerance_median: float = 12.0
+    tolerance_sd: float = 0.8
+    frustration_scale: float = 4.0
+    frustration_quit_max: float = 0.025
+    frustration_carry: float = 0.3
+    boredom_max: float = 0.06
     boredom_shape: float = 2.0
     boredom_power: float = 3.0
     background_hazard: float = 0.003
     cross_level_learning: float = 0.15
-    within_level_gain: float = 0.05
+    within_level_gain: float = 0.1
     max_attempts: int = 60
 
     def to_dict(self) -> dict:
