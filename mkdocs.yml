@@ -52,6 +52,7 @@ nav:
       - Add a level: howto/add-level.md
   - Benchmark:
       - The virtual-human benchmark: benchmark/index.md
+      - Data card: benchmark/data-card.md
       - The paper's results on it: results.md
   - Reference:
       - Table schemas: reference/tables.md

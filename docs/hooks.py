@@ -15,7 +15,9 @@ ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 #: ``::: module`` directives of mkdocstrings, with their indented options block.
 AUTODOC = re.compile(r"^::: (?P<module>[\w.]+)\n(?P<options>(?:[ \t]+.*\n)*)", re.M)
-CARD_URL = "https://github.com/sbi-churn/sbi_churn/blob/main/sbi_churn/data/benchmark/README.md"
+#: The data card's page in the site, and the files of the benchmark folder it shows.
+CARD_PAGE = "benchmark/data-card.md"
+CARD_FIGURES = ("figure1_pass_vs_churn.png",)
 
 
 def _schema_table(schema) -> str:
@@ -51,7 +53,7 @@ def benchmark_status(folder: Path = BENCHMARK_DIR) -> str:
         listing = ", ".join(f"`{name}`" for name in files)
         return (
             f"The dataset is bundled in `sbi_churn/data/benchmark/` ({listing}). Its "
-            f"[data card]({CARD_URL}) (`sbi_churn/data/benchmark/README.md`) says how it was "
+            "[data card](data-card.md) (`sbi_churn/data/benchmark/README.md`) says how it was "
             "made, with every setting and figure computed from the files."
         )
     return (
@@ -106,6 +108,26 @@ def drop_absent_modules(markdown: str) -> str:
         return f'!!! note "`{module}`"\n    This module is not in this version yet.\n'
 
     return AUTODOC.sub(replace, markdown)
+
+
+def data_card_page(folder: Path = BENCHMARK_DIR) -> str:
+    """The data card as a site page (the card itself, or a note while it does not exist)."""
+    card = folder / "README.md"
+    if card.is_file():
+        return card.read_text()
+    return "# The virtual-human benchmark — data card\n\n" + benchmark_status(folder) + "\n"
+
+
+def on_files(files, config):
+    """Add the data card page and its figures, generated from the bundled benchmark folder."""
+    from mkdocs.structure.files import File
+
+    files.append(File.generated(config, CARD_PAGE, content=data_card_page()))
+    for name in CARD_FIGURES:
+        figure = BENCHMARK_DIR / name
+        if figure.is_file():
+            files.append(File.generated(config, f"benchmark/{name}", abs_src_path=str(figure)))
+    return files
 
 
 def on_page_markdown(markdown: str, page, config, files) -> str:
