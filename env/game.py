@@ -32,7 +32,14 @@ from .board import initial_board
 from .levels import Level, load_level
 from .physics import FIDELITIES, RADIUS, Pile
 
-__all__ = ["N_ACTIONS", "BlastGame", "GameOverError", "GameSnapshot", "RewardWeights"]
+__all__ = [
+    "N_ACTIONS",
+    "BlastGame",
+    "GameOverError",
+    "GameSnapshot",
+    "GoalDemand",
+    "RewardWeights",
+]
 
 N_ACTIONS = 1024
 GRID = 32
@@ -40,6 +47,19 @@ GRID = 32
 
 class GameOverError(SbiChurnError, RuntimeError):
     """A move was asked of a game that has ended; start a new one (or ``reset``)."""
+
+
+@dataclass(frozen=True)
+class GoalDemand:
+    """The goals' remaining demand (:meth:`BlastGame.goal_demand`).
+
+    ``bubbles_by_color``: ``(n_colors,)`` bubbles still wanted of each of the level's colours;
+    ``crates`` / ``balloons``: whether a crate or balloon goal is still open.
+    """
+
+    bubbles_by_color: np.ndarray
+    crates: bool
+    balloons: bool
 
 
 @dataclass(frozen=True)
@@ -211,6 +231,21 @@ class BlastGame:
     @property
     def moves_left(self) -> int:
         return self.move_budget - self.moves_used
+
+    @property
+    def touching_pairs(self) -> np.ndarray:
+        """``(k, 2)`` index pairs of items in contact on the current board (read-only)."""
+        return self._pairs
+
+    def goal_demand(self) -> GoalDemand:
+        """What the goals still need, as a policy sees it on the goal panel."""
+        left = self.goals_left
+        colors = np.zeros(len(self.level.colors), dtype=np.int64)
+        for c, gtype, n in zip(self._goal_color, self._goal_type, left, strict=True):
+            if gtype == "color":
+                colors[c] += n
+        wanted = {t for t, n in zip(self._goal_type, left, strict=True) if n > 0}
+        return GoalDemand(colors, "crate" in wanted, "balloon" in wanted)
 
     def run_record(self) -> dict:
         """What a Runs-table row needs from this play."""

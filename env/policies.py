@@ -47,13 +47,10 @@ def goal_greedy_policy(game: BlastGame, rng: np.random.Generator) -> int:
     legal, items = _targets(game)
     labels = game.group_labels()
     sizes = np.bincount(labels[labels >= 0], minlength=game.n_items)
-    left = game.goals_left
-    goal_colors = {int(c) for c, n in zip(game._goal_color, left, strict=True) if c >= 0 and n > 0}
-    want_crates = any(t == "crate" and n > 0 for t, n in zip(game._goal_type, left, strict=True))
-    want_balloons = any(
-        t == "balloon" and n > 0 for t, n in zip(game._goal_type, left, strict=True)
-    )
-    kind, color, pairs = game.kind, game.color, game._pairs
+    demand = game.goal_demand()
+    goal_colors = {int(c) for c in np.flatnonzero(demand.bubbles_by_color)}
+    want_crates, want_balloons = demand.crates, demand.balloons
+    kind, color, pairs = game.kind, game.color, game.touching_pairs
     score = np.zeros(len(legal))
     for k, item in enumerate(items.tolist()):
         if labels[item] < 0:  # a booster: worth a big group, more once goals are scarce

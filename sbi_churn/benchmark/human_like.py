@@ -74,18 +74,12 @@ def visible_move_features(game: BlastGame) -> tuple[np.ndarray, np.ndarray]:
     n_groups = int(labels.max()) + 1 if labels.size and labels.max() >= 0 else 0
     sizes = np.bincount(labels[labels >= 0], minlength=n_groups)
 
-    left = game.goals_left
-    goal_color = np.asarray(game._goal_color)
-    goal_type = np.asarray(game._goal_type)
-    color_left = np.zeros(len(game.level.colors))  # every colour of the level, on the board or not
-    for c, n in zip(goal_color, left, strict=True):
-        if c >= 0:
-            color_left[c] += n
-    crates_wanted = bool(((goal_type == "crate") & (left > 0)).any())
-    balloons_wanted = bool(((goal_type == "balloon") & (left > 0)).any())
+    demand = game.goal_demand()  # every colour of the level, on the board or not
+    color_left = demand.bubbles_by_color.astype(float)
+    crates_wanted, balloons_wanted = demand.crates, demand.balloons
 
     # Obstacles each group touches, counted once per (group, obstacle) from the touch pairs.
-    pairs = game._pairs
+    pairs = game.touching_pairs
     both = np.concatenate([pairs, pairs[:, ::-1]]) if len(pairs) else np.zeros((0, 2), int)
     a, b = both[:, 0], both[:, 1]
     grouped = labels[a] >= 0
