@@ -3,18 +3,22 @@
 Both fit the same Human table simulated from the model (168 levels, 3 features, players),
 the same priors and the same type grid. They differ in what the speed targets are about:
 
-* ours: survivor shares by a cumulative sum of logs over all levels at once, non-centred
-  difficulty in marginal units, dense mass matrix, chains in parallel on host devices,
-  4 chains x (1000 warm-up + 1000 draws);
+* ours: survivor shares by sums over earlier levels as one matrix product (no scan), difficulty
+  in marginal units, centred where observed, dense mass matrix, chains in parallel on host
+  devices, 4 chains x (1000 warm-up + 1000 draws) by default;
 * naive: a ``lax.scan`` over levels carrying the type shares, centred difficulty
-  ``d_l ~ Normal(a + x_l . beta, sd_d)`` in per-player units, diagonal mass, NumPyro's default
-  initialisation, run at a reduced budget (``--naive-warmup/--naive-samples``, 2 chains) and
-  compared per effective sample: seconds per bulk-ESS of the worst global parameter.
+  ``d_l ~ Normal(c (a + x_l . beta), c sd_d)`` in per-player units (every level, observed or
+  not, as a first model would), diagonal mass, NumPyro's default initialisation, run at a
+  reduced budget (``--naive-warmup/--naive-samples``, 2 chains) and compared per effective
+  sample: CPU seconds per bulk-ESS of the worst global parameter, measured in the same process.
 
-Also times the player-by-player simulation (95 266 players x 168 levels). Prints figures;
-timings are wall-clock on a machine shared with other jobs, so CPU seconds are printed too.
+Also times one log-density gradient of each, and the player-by-player simulation (95 266
+players x 168 levels). Diagnostics are ArviZ's rank-normalised split R-hat and bulk / tail ESS
+(Vehtari et al. 2021) over every scalar global parameter. Timings are wall-clock on a machine
+shared with other jobs, so CPU seconds and the load average are printed beside each; the
+output also goes to ``benchmarks/results/bench_bayes_fit.txt`` (``--out``).
 
-    python benchmarks/bench_bayes_fit.py            # full run (a few minutes)
+    python benchmarks/bench_bayes_fit.py            # full run (tens of minutes when loaded)
     python benchmarks/bench_bayes_fit.py --quick    # small budgets, to check it runs
 """
 
@@ -24,6 +28,7 @@ import argparse
 import os
 import resource
 import time
+from pathlib import Path
 
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=4")
 
@@ -32,7 +37,6 @@ import jax.numpy as jnp
 import numpy as np
 import numpyro
 import numpyro.distributions as dist
-from numpyro.diagnostics import summary
 from numpyro.infer import MCMC, NUTS
 
 from sbi_churn.population.bayes_model import (
@@ -50,6 +54,8 @@ from sbi_churn.population.typegrid import (
     persistence_pmf,
 )
 from sbi_churn.predictors.bayesian import BayesianPopulationPredictor
+
+RESULT = Path(__file__).parent / "results" / "bench_bayes_fit.txt"
 
 
 def naive_model(features, pass_rate, churn_rate, players, grid=DEFAULT_GRID):
@@ -103,10 +109,34 @@ def _cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def _worst(stats: dict) -> tuple[float, float]:
-    rhat = max(float(np.max(stats[k]["r_hat"])) for k in GLOBAL_SITES)
-    ess = min(float(np.min(stats[k]["n_eff"])) for k in GLOBAL_SITES)
-    return rhat, ess
+class Report:
+    """Prints each line and keeps it, to write the whole output to a file at the end."""
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+
+    def __call__(self, line: str) -> None:
+        print(line, flush=True)
+        self.lines.append(line)
+
+
+def _load() -> str:
+    return "load average " + " ".join(f"{v:.1f}" for v in os.getloadavg())
+
+
+def _worst(mcmc) -> dict:
+    """Rank-normalised max R-hat, min bulk and tail ESS over the scalar global parameters."""
+    from sbi_churn import arviz_compat as azc
+
+    grouped = mcmc.get_samples(group_by_chain=True)
+    obj = azc.from_draws({k: np.asarray(grouped[k]) for k in GLOBAL_SITES})
+    table = azc.summary(obj, var_names=list(GLOBAL_SITES))
+    return {
+        "max_rhat": float(table["r_hat"].max()),
+        "min_bulk_ess": float(table["ess_bulk"].min()),
+        "min_tail_ess": float(table["ess_tail"].min()),
+        "worst": str(table["ess_bulk"].idxmin()),
+    }
 
 
 def gradient_seconds(model, args, kwargs, repeats: int = 50) -> float:
@@ -130,38 +160,57 @@ def gradient_seconds(model, args, kwargs, repeats: int = 50) -> float:
     return (_cpu() - cpu) / repeats
 
 
+def _sampler_line(mcmc) -> str:
+    extra = mcmc.get_extra_fields()
+    steps = np.asarray(extra["num_steps"])
+    step_size = np.atleast_1d(np.asarray(mcmc.last_state.adapt_state.step_size))
+    return (
+        f"divergences {int(np.sum(extra['diverging']))}, leapfrog steps per draw mean "
+        f"{steps.mean():.1f} (max {steps.max()}), adapted step size per chain "
+        + " ".join(f"{v:.3f}" for v in step_size)
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--levels", type=int, default=168)
+    parser.add_argument("--chains", type=int, default=4)
+    parser.add_argument("--warmup", type=int, default=1000)
+    parser.add_argument("--samples", type=int, default=1000)
     parser.add_argument("--naive-warmup", type=int, default=150)
     parser.add_argument("--naive-samples", type=int, default=150)
     parser.add_argument("--skip-naive", action="store_true")
+    parser.add_argument("--out", default=str(RESULT), help="file for the output ('' for none)")
     parser.add_argument(
         "--gradient-only",
         action="store_true",
         help="time one log-density gradient of each model, no sampling",
     )
     args = parser.parse_args()
-    warmup, samples = (200, 200) if args.quick else (1000, 1000)
     if args.quick:
+        args.warmup = args.samples = 200
         args.naive_warmup = args.naive_samples = 50
+        args.out = ""
+    say = Report()
 
-    print(f"machine: {os.cpu_count()} cores, shared with other jobs; jax {jax.__version__}")
+    say(f"bench_bayes_fit, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
+    say(f"machine: {os.cpu_count()} cores, shared with other jobs; jax {jax.__version__}")
     features, human, truth = simulate_dataset(args.levels, 3, seed=2026)
-    print(
-        f"data: {args.levels} levels, pass rate {human.pass_rate.min():.2f}-"
-        f"{human.pass_rate.max():.2f}, churn {human.churn_rate.min():.4f}-"
-        f"{human.churn_rate.max():.4f}, players {human.players.iloc[0]}..{human.players.iloc[-1]}"
+    say(
+        f"data: {args.levels} levels simulated from the model (seed 2026), pass rate "
+        f"{human.pass_rate.min():.2f}-{human.pass_rate.max():.2f}, churn "
+        f"{human.churn_rate.min():.4f}-{human.churn_rate.max():.4f}, players "
+        f"{human.players.iloc[0]}..{human.players.iloc[-1]}"
     )
 
     # The player-by-player simulation at the benchmark's size.
     p = population_params({k: TRUE_PARAMS[k] for k in POPULATION_SITES})
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), _cpu()
     sim = simulate_players(truth["difficulty"], p, 95_266, seed=1)
-    print(
-        f"player simulation 95266 x {args.levels}: {time.perf_counter() - start:.2f} s wall "
-        f"({sim.tried[-1]} players reach the last level)"
+    say(
+        f"player simulation 95266 x {args.levels}: {time.perf_counter() - start:.2f} s wall, "
+        f"{_cpu() - cpu:.2f} s CPU, {_load()} ({sim.tried[-1]} players reach the last level)"
     )
 
     x = features.drop(columns="level").to_numpy()
@@ -170,61 +219,75 @@ def main() -> None:
     n = human.players.to_numpy(dtype=float)
     ours_grad = gradient_seconds(population_model, (x, None, pass_rate, churn_rate, n), {})
     naive_grad = gradient_seconds(naive_model, (jnp.asarray(x), pass_rate, churn_rate, n), {})
-    print(
+    say(
         f"log-density gradient, default grid {DEFAULT_GRID}: ours {ours_grad * 1e3:.2f} ms "
-        f"CPU, naive scan {naive_grad * 1e3:.2f} ms CPU ({naive_grad / ours_grad:.1f}x)"
+        f"CPU, naive scan {naive_grad * 1e3:.2f} ms CPU ({naive_grad / ours_grad:.1f}x), "
+        f"{_load()}"
     )
     if args.gradient_only:
         return
 
-    model = BayesianPopulationPredictor(num_chains=4, num_warmup=warmup, num_samples=samples)
+    model = BayesianPopulationPredictor(
+        num_chains=args.chains, num_warmup=args.warmup, num_samples=args.samples
+    )
+    say(f"ours: start, {_load()}")
     start, cpu = time.perf_counter(), _cpu()
     model.fit(features, human)
     ours_wall, ours_cpu = time.perf_counter() - start, _cpu() - cpu
-    diag = model.diagnostics()
-    print(
-        f"ours: 4 chains x ({warmup} + {samples}), chain_method={model.chain_method_}: "
-        f"{ours_wall:.1f} s wall, {ours_cpu:.1f} s CPU; divergences {diag['divergences']}, "
-        f"max R-hat {diag['max_rhat']:.3f}, min bulk ESS {diag['min_bulk_ess']:.0f}, "
-        f"mean leapfrog steps {diag['mean_steps']:.1f}"
+    ours = _worst(model.mcmc_)
+    say(
+        f"ours: {args.chains} chains x ({args.warmup} + {args.samples}), "
+        f"chain_method={model.chain_method_}: {ours_wall:.1f} s wall, {ours_cpu:.1f} s CPU, "
+        f"{_load()}"
     )
-    ours_per_ess = ours_wall / diag["min_bulk_ess"]
+    say(f"  {_sampler_line(model.mcmc_)}")
+    say(
+        f"  globals: max R-hat {ours['max_rhat']:.3f}, min bulk ESS {ours['min_bulk_ess']:.0f} "
+        f"({ours['worst']}), min tail ESS {ours['min_tail_ess']:.0f}"
+    )
+    ours_per_ess = ours_cpu / ours["min_bulk_ess"]
 
-    if args.skip_naive:
-        return
-    kernel = NUTS(naive_model, max_tree_depth=10)
-    mcmc = MCMC(
-        kernel,
-        num_warmup=args.naive_warmup,
-        num_samples=args.naive_samples,
-        num_chains=2,
-        chain_method="parallel",
-        progress_bar=False,
-    )
-    start = time.perf_counter()
-    mcmc.run(
-        jax.random.PRNGKey(0),
-        jnp.asarray(x),
-        human.pass_rate.to_numpy(),
-        human.churn_rate.to_numpy(),
-        human.players.to_numpy(dtype=float),
-        extra_fields=("num_steps", "diverging"),
-    )
-    naive_wall = time.perf_counter() - start
-    extra = mcmc.get_extra_fields()
-    rhat, ess = _worst(summary(mcmc.get_samples(group_by_chain=True)))
-    print(
-        f"naive scan + centred: 2 chains x ({args.naive_warmup} + {args.naive_samples}): "
-        f"{naive_wall:.1f} s wall; divergences {int(extra['diverging'].sum())}, "
-        f"max R-hat {rhat:.3f}, min bulk ESS {ess:.0f}, "
-        f"mean leapfrog steps {float(extra['num_steps'].mean()):.1f}"
-    )
-    naive_per_ess = naive_wall / max(ess, 1.0)
-    print(
-        f"seconds per effective sample (worst global): ours {ours_per_ess:.3f}, "
-        f"naive {naive_per_ess:.3f}; speed-up {naive_per_ess / ours_per_ess:.0f}x "
-        "(naive ESS from a short run is optimistic, so this understates the gap)"
-    )
+    if not args.skip_naive:
+        kernel = NUTS(naive_model, max_tree_depth=10)
+        mcmc = MCMC(
+            kernel,
+            num_warmup=args.naive_warmup,
+            num_samples=args.naive_samples,
+            num_chains=2,
+            chain_method="parallel",
+            progress_bar=False,
+        )
+        say(f"naive: start, {_load()}")
+        start, cpu = time.perf_counter(), _cpu()
+        mcmc.run(
+            jax.random.PRNGKey(0),
+            jnp.asarray(x),
+            pass_rate,
+            churn_rate,
+            n,
+            extra_fields=("num_steps", "diverging"),
+        )
+        naive_wall, naive_cpu = time.perf_counter() - start, _cpu() - cpu
+        naive = _worst(mcmc)
+        say(
+            f"naive scan + centred (reduced budget): 2 chains x ({args.naive_warmup} + "
+            f"{args.naive_samples}): {naive_wall:.1f} s wall, {naive_cpu:.1f} s CPU, {_load()}"
+        )
+        say(f"  {_sampler_line(mcmc)}")
+        say(
+            f"  globals: max R-hat {naive['max_rhat']:.3f}, min bulk ESS "
+            f"{naive['min_bulk_ess']:.0f} ({naive['worst']}), min tail ESS "
+            f"{naive['min_tail_ess']:.0f}"
+        )
+        naive_per_ess = naive_cpu / max(naive["min_bulk_ess"], 1.0)
+        say(
+            f"CPU seconds per effective sample of the worst global: ours {ours_per_ess:.3f}, "
+            f"naive {naive_per_ess:.3f}; speed-up {naive_per_ess / ours_per_ess:.1f}x "
+            "(the naive ESS of a short, unconverged run is optimistic, so this understates it)"
+        )
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text("\n".join(say.lines) + "\n")
 
 
 if __name__ == "__main__":

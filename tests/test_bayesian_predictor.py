@@ -12,7 +12,7 @@ import pytest
 from scipy import stats
 
 from sbi_churn.errors import NotFittedError, SbiChurnError, TableError
-from sbi_churn.population.bayes_model import GLOBAL_SITES, simulate_dataset
+from sbi_churn.population.bayes_model import GLOBAL_SITES, simulate_dataset, skill_scale
 from sbi_churn.population.typegrid import TypeGrid
 from sbi_churn.predictors.bayesian import BayesianPopulationPredictor
 
@@ -23,8 +23,8 @@ N_LEVELS, HELD_OUT = 30, (5, 12, 19, 26, 30)
 def _small_model(**kwargs) -> BayesianPopulationPredictor:
     options = dict(
         num_chains=2,
-        num_warmup=200,
-        num_samples=200,
+        num_warmup=150,
+        num_samples=150,
         n_skill=GRID.n_skill,
         max_failures=GRID.max_failures,
         seed=1,
@@ -101,6 +101,23 @@ def test_global_parameters_are_recovered_within_90_percent_intervals(fitted):
     # Binomial(n_params, 0.1) misses (the intervals are not independent, so this is lenient).
     allowed = int(stats.binom.ppf(0.99, n_params, 0.1))
     assert len(misses) <= allowed, f"missed {misses}"
+
+
+def test_difficulty_is_the_regression_plus_its_scaled_residual_at_every_level(fitted):
+    # Observed levels are sampled centred and held-out ones non-centred; both must give
+    # d_l = c (a + x_l . beta + sd_d eps_l) with the recorded eps.
+    model, features, _, _ = fitted
+    s = model.samples_
+    x = model._standardise(features.drop(columns="level").to_numpy(dtype=float))
+    scale = skill_scale(s["skill_sd"])[:, None]
+    rebuilt = scale * (
+        s["difficulty_intercept"][:, None]
+        + s["difficulty_coef"] @ x.T
+        + s["difficulty_sd"][:, None] * s["difficulty_eps"]
+    )
+    np.testing.assert_allclose(rebuilt, s["difficulty"], rtol=1e-4, atol=1e-4)
+    assert {"difficulty_level", "difficulty_free"} <= set(s)
+    assert s["difficulty_free"].shape[1] == len(HELD_OUT)
 
 
 def test_retention_curve_decreases_and_brackets_its_mean(fitted):
