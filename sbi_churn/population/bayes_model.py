@@ -139,6 +139,11 @@ def population_params(values: dict) -> PopulationParams:
     )
 
 
+def _take(x, idx: np.ndarray):
+    """``x[idx]`` for a static index, skipped when it is the identity (fewer XLA ops)."""
+    return x if np.array_equal(idx, np.arange(x.shape[0])) else x[idx]
+
+
 def predictive_precision(precision, players):
     """Beta precision ``phi`` with the Beta-binomial's variance for a mean over ``players``.
 
@@ -196,20 +201,23 @@ def population_model(
     observed[np.asarray(observed_levels)] = centred
     # Centred where telemetry pins the level down (its difficulty is then nearly independent
     # of a, beta and sd_d a posteriori), non-centred where it does not (eps is its prior).
-    marginal = jnp.zeros(n_levels, dtype=mean_d.dtype)
-    eps = jnp.zeros(n_levels, dtype=mean_d.dtype)
+    parts, order = [], []
     if observed.any():
         idx = np.flatnonzero(observed)
         with numpyro.plate("centred_level", idx.size):
-            level_d = numpyro.sample("difficulty_level", dist.Normal(mean_d[idx], sd_d))
-        marginal = marginal.at[idx].set(level_d)
-        eps = eps.at[idx].set((level_d - mean_d[idx]) / sd_d)
+            level_d = numpyro.sample("difficulty_level", dist.Normal(_take(mean_d, idx), sd_d))
+        parts.append((level_d, (level_d - _take(mean_d, idx)) / sd_d))
+        order.append(idx)
     if not observed.all():
         idx = np.flatnonzero(~observed)
         with numpyro.plate("free_level", idx.size):
             free = numpyro.sample("difficulty_free", dist.Normal(0.0, 1.0))
-        marginal = marginal.at[idx].set(mean_d[idx] + sd_d * free)
-        eps = eps.at[idx].set(free)
+        parts.append((_take(mean_d, idx) + sd_d * free, free))
+        order.append(idx)
+    # Back to play order with one static gather (none when every level is observed).
+    inverse = np.argsort(np.concatenate(order))
+    marginal = _take(jnp.concatenate([p[0] for p in parts]), inverse)
+    eps = _take(jnp.concatenate([p[1] for p in parts]), inverse)
     numpyro.deterministic("difficulty_eps", eps)
     skill_sd = numpyro.sample("skill_sd", dist.LogNormal(0.0, 0.5))
     # Marginal units: E_s[sigmoid(s - d)] ~ sigmoid(-d / c) with c = sqrt(1 + pi skill_sd^2 / 8)
