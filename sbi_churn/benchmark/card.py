@@ -22,9 +22,10 @@ sbi-churn ladder generate                    # the committed ladder (env/levels/
 sbi-churn benchmark curves --episodes 20     # human-like play on 9 skills per level (resumable)
 sbi-churn benchmark cohort                   # 95 266 players through the ladder -> human.csv
 sbi-churn train-ppo ...                      # the PPO player (see the runs section)
-sbi-churn playtest --agent ppo --runs 200 --out sbi_churn/data/benchmark/runs_ppo.parquet
-sbi-churn playtest --agent mcts-drl-myopic --runs 5 \
-    --out sbi_churn/data/benchmark/runs_mcts-drl-myopic.parquet
+sbi-churn playtest --agent ppo --checkpoint agents/checkpoints/ppo_ladder --runs 25 \
+    --chunk-size 25 --out sbi_churn/data/benchmark/runs_ppo.parquet
+sbi-churn playtest --agent mcts-drl-myopic --checkpoint agents/checkpoints/ppo_ladder \
+    --runs 5 --iterations 25 --out sbi_churn/data/benchmark/runs_mcts-drl-myopic.parquet
 sbi-churn benchmark card                     # this card and its figure
 """
 
