@@ -27,6 +27,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from .benchmark import BUNDLED_DIR as BUNDLED
 from .errors import SbiChurnError
 from .paper_findings import PAPER_FIGURE2, PAPER_TABLE1, PAPER_TABLE2
 from .reproduction import ReproductionResult
@@ -35,7 +36,7 @@ __all__ = ["BEGIN", "END", "check_docs_page", "render_report", "update_docs_page
 
 BEGIN, END = "<!-- reproduce:begin -->", "<!-- reproduce:end -->"
 ORIGINALS = ("Baseline-DRL-F16", "Extended-DRL-F16")
-BUNDLED = Path(__file__).resolve().parent / "data" / "benchmark"
+
 _KEYS = ["predictor", "agent", "feature_set"]
 
 

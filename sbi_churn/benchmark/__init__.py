@@ -6,3 +6,8 @@ function of skill (:mod:`.skill_curves`); a cohort of players with richer churn 
 any predictor assumes works through the ladder (:mod:`.cohort`) and yields the Human table.
 Only :mod:`.cohort` belongs to the statistics core; the other modules need the ``game`` extra.
 """
+
+from pathlib import Path
+
+#: The bundled benchmark folder (Human table, Runs tables, data card) inside the package.
+BUNDLED_DIR = Path(__file__).resolve().parents[1] / "data" / "benchmark"

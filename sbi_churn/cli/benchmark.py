@@ -15,7 +15,7 @@ from pathlib import Path
 
 import click
 
-DEFAULT_DIR = Path(__file__).resolve().parents[1] / "data" / "benchmark"
+from ..benchmark import BUNDLED_DIR as DEFAULT_DIR
 
 
 def _out_option(help_text: str):

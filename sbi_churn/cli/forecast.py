@@ -7,9 +7,8 @@ from pathlib import Path
 
 import click
 
+from ..benchmark import BUNDLED_DIR as BUNDLED
 from ._options import nuts_options
-
-BUNDLED = Path(__file__).resolve().parents[1] / "data" / "benchmark"
 
 
 @click.command()
