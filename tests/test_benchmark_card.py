@@ -54,3 +54,31 @@ def test_curves_refuse_to_resume_with_other_settings(tmp_path):
     _check_resume_settings(path, {"episodes": 20, "skills": (0.0, 1.0)})  # same: resumes
     with pytest.raises(SbiChurnError, match="episodes differ"):
         _check_resume_settings(path, {"episodes": 8, "skills": (0.0, 1.0)})
+
+
+def test_card_runs_column_says_it_shows_the_median_budget_and_its_multiple_of_the_limit(
+    tmp_path,
+):
+    from sbi_churn.benchmark.card import _runs_section
+
+    runs = pd.DataFrame(
+        {
+            "level": [1, 1, 2, 2],
+            "agent": "ppo",
+            "move_budget": [32, 32, 100, 120],
+            "budget_multiplier": 4.0,
+        }
+    )
+    runs.to_csv(tmp_path / "runs_ppo.csv", index=False)
+    header, _, row = _runs_section(tmp_path)[2:5]
+    assert header.split("|")[-2].strip() == "median move budget"
+    assert row.split("|")[-2].strip() == "66 moves (4 × the human move limit)"
+
+
+def test_card_regenerate_block_keeps_each_continued_command_on_its_own_lines():
+    from sbi_churn.benchmark.card import REGENERATE
+
+    lines = REGENERATE.splitlines()
+    continued = [i for i, line in enumerate(lines) if line.endswith("\\")]
+    assert continued, "the playtest commands are continued over two lines"
+    assert all(lines[i + 1].startswith("    --") for i in continued)

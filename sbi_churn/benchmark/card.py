@@ -22,9 +22,9 @@ sbi-churn ladder generate                    # the committed ladder (env/levels/
 sbi-churn benchmark curves --episodes 20     # human-like play on 9 skills per level (resumable)
 sbi-churn benchmark cohort                   # 95 266 players through the ladder -> human.csv
 sbi-churn train-ppo ...                      # the PPO player (see the runs section)
-sbi-churn playtest --agent ppo --checkpoint agents/checkpoints/ppo_ladder --runs 25 \
+sbi-churn playtest --agent ppo --checkpoint agents/checkpoints/ppo_ladder --runs 25 \\
     --chunk-size 25 --out sbi_churn/data/benchmark/runs_ppo.parquet
-sbi-churn playtest --agent mcts-drl-myopic --checkpoint agents/checkpoints/ppo_ladder \
+sbi-churn playtest --agent mcts-drl-myopic --checkpoint agents/checkpoints/ppo_ladder \\
     --runs 5 --iterations 25 --out sbi_churn/data/benchmark/runs_mcts-drl-myopic.parquet
 sbi-churn benchmark card                     # this card and its figure
 """
@@ -51,7 +51,7 @@ def _runs_section(folder: Path) -> list[str]:
     if not files:
         return [*lines, "No Runs tables are bundled yet.", ""]
     lines += [
-        "| file | agent | levels | runs per level (min–max) | move budget × limit |",
+        "| file | agent | levels | runs per level (min–max) | median move budget |",
         "|---|---|---|---|---|",
     ]
     for path in files:
@@ -60,10 +60,22 @@ def _runs_section(folder: Path) -> list[str]:
             per_level = part.groupby("level").size()
             lines.append(
                 f"| `{path.name}` | {agent} | {per_level.size} | "
-                f"{per_level.min()}–{per_level.max()} | "
-                f"{part['move_budget'].median():.0f} (median) |"
+                f"{per_level.min()}–{per_level.max()} | {_budget(part)} |"
             )
     return [*lines, ""]
+
+
+def _budget(runs: pd.DataFrame) -> str:
+    """The median move budget of one agent's runs, with its multiple of the human move limit.
+
+    ``budget_multiplier`` (written by ``sbi-churn playtest``) is the budget over the level's
+    human move limit; a Runs table from elsewhere may not have it, and then only moves are shown.
+    """
+    text = f"{runs['move_budget'].median():.0f} moves"
+    if "budget_multiplier" in runs:
+        multipliers = sorted(runs["budget_multiplier"].unique())
+        text += f" ({' / '.join(f'{m:g}' for m in multipliers)} × the human move limit)"
+    return text
 
 
 def write_data_card(folder: str | Path, *, figure: bool = True) -> Path:
