@@ -310,16 +310,26 @@ class MCTS:
         return child
 
     def _rollout(self) -> float:
-        """Play at most ``rollout_moves`` moves on ``sim`` from its state; the discounted return."""
+        """Play at most ``rollout_moves`` moves on ``sim`` from its state; the discounted return.
+
+        The last move needs only its reward: on a game with ``step_outcome`` (the blast game)
+        it is played without settling the board after it (the next iteration restores a
+        snapshot anyway), the same return for one move's physics less."""
         cfg = self.config
+        sim = self.sim
+        last_move = getattr(sim, "step_outcome", None)
         ret, discount = 0.0, 1.0
-        for _ in range(cfg.rollout_moves):
+        for k in range(cfg.rollout_moves):
             # No legality check here: the game reshuffles a board without targets, and the
             # policies read the legal actions (or the mask) themselves; asking twice per move
             # cost a tenth of the rollout.
-            if self.sim.done:
+            if sim.done:
                 break
-            reward, done, _ = self.sim.step(self.rollout_policy(self.sim, self.rng))
+            action = self.rollout_policy(sim, self.rng)
+            if last_move is not None and k == cfg.rollout_moves - 1:
+                reward, done = last_move(action)
+            else:
+                reward, done, _ = sim.step(action)
             ret += discount * reward
             discount *= cfg.gamma
             if done:

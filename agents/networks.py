@@ -117,9 +117,12 @@ class ActorCritic(nn.Module):
 
 class _Conv:
     """One ``relu(conv2d)`` layer for one image ``(C, H, W)`` as a gather and a matrix
-    product: the im2col index of the (zero-padded) input is computed once per input shape,
-    so a call is a ``take``, a product by ``weight`` ``(O, C k k + 1)`` (bias folded in as a
-    last column against a row of ones) and a ``maximum``; ``(O, H', W')`` float32."""
+    product: im2col, a product by ``weight`` ``(O, C k k + 1)`` (bias folded in as a last
+    column against a row of ones) and a ``maximum``; ``(O, H', W')`` float32.
+
+    The im2col matrix ``cols[(c, i, j), (y, x)] = padded[c, s y + i, s x + j]`` is one copy
+    from a strided view of the zero-padded input, both views made once per input shape
+    (~2.5x faster than a ``take`` by an index array, the same values)."""
 
     def __init__(self, weight: np.ndarray, bias: np.ndarray, stride: int, pad: int) -> None:
         self.out, self.c, self.k = weight.shape[0], weight.shape[1], weight.shape[2]
@@ -132,13 +135,13 @@ class _Conv:
         k, s, p = self.k, self.stride, self.pad
         hp, wp = h + 2 * p, w + 2 * p
         ho, wo = (hp - k) // s + 1, (wp - k) // s + 1
-        ci, di, dj, oi, oj = np.ix_(
-            np.arange(c), np.arange(k), np.arange(k), np.arange(ho), np.arange(wo)
-        )
-        index = (ci * hp + (oi * s + di)) * wp + (oj * s + dj)  # (c, k, k, ho, wo)
-        self.index = index.reshape(c * k * k, ho * wo)
         self.padded = np.zeros((c, hp, wp), dtype=np.float32)  # border stays 0
         self.cols = np.ones((c * k * k + 1, ho * wo), dtype=np.float32)  # last row: bias
+        sc, sy, sx = self.padded.strides
+        self.windows = np.lib.stride_tricks.as_strided(  # (c, k, k, ho, wo), read-only use
+            self.padded, (c, k, k, ho, wo), (sc, sy, sx, sy * s, sx * s), writeable=False
+        )
+        self.cols_view = self.cols[:-1].reshape(c, k, k, ho, wo)
         self.out_shape = (self.out, ho, wo)
         self.shape = shape
 
@@ -148,8 +151,9 @@ class _Conv:
         p = self.pad
         if p:
             self.padded[:, p:-p, p:-p] = x
-            x = self.padded
-        np.take(x.reshape(-1), self.index, out=self.cols[:-1])
+        else:
+            self.padded[...] = x
+        np.copyto(self.cols_view, self.windows)
         out = self.weight @ self.cols
         np.maximum(out, 0.0, out=out)
         return out.reshape(self.out_shape)
@@ -191,7 +195,8 @@ class NumpyPolicyHead:
         gives it, ``vector`` ``(D,)``)."""
         x = np.asarray(image)
         x = x.transpose(2, 0, 1) if self.channels_last else x
-        x = x.astype(np.float32)
+        if x.dtype != np.float32:  # the compact grid already is (astype would copy it)
+            x = x.astype(np.float32)
         if self.scale != 1.0:
             x = x * self.scale
         for conv in self.convs:

@@ -35,15 +35,20 @@ def level_for(index: int):
 
 
 def _count_moves(game) -> list[int]:
-    """A one-element counter of ``game.step`` calls (wraps the bound method)."""
+    """A one-element counter of ``game.step`` and ``game.step_outcome`` calls (wraps the
+    bound methods; ``step_outcome``, a rollout's last move without the settle, is absent
+    before 2026-12-13)."""
     count = [0]
-    step = game.step
+    for name in ("step", "step_outcome"):
+        method = getattr(game, name, None)
+        if method is None:
+            continue
 
-    def counted(action):
-        count[0] += 1
-        return step(action)
+        def counted(action, _method=method):
+            count[0] += 1
+            return _method(action)
 
-    game.step = counted
+        setattr(game, name, counted)
     return count
 
 

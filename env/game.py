@@ -165,9 +165,12 @@ class BlastGame:
         self.done = False
         self.rng = np.random.default_rng(seed)
         self._labels = self._targets = self._taps = None
+        self._unsettled = False  # set by step_outcome(): the board is mid-move
 
     def snapshot(self) -> GameSnapshot:
         """The game's state as a :class:`GameSnapshot` (a few µs: array copies)."""
+        if self._unsettled:
+            raise GameOverError("this game was left mid-move by step_outcome(); no snapshot")
         return GameSnapshot(
             self.pos.copy(),
             self.kind.copy(),
@@ -209,6 +212,7 @@ class BlastGame:
         else:
             self.rng = np.random.default_rng(seed)
         self._labels = self._targets = self._taps = None
+        self._unsettled = False
         derived = getattr(s, "derived", None)  # absent from snapshots pickled before it existed
         if derived is not None:
             self._pairs, self._labels, self._targets, self._taps = derived
@@ -363,8 +367,38 @@ class BlastGame:
     # ----------------------------------------------------------------- a move
     def step(self, action: int) -> tuple[float, bool, dict]:
         """Play one move (a tap ``0..1023``); return ``(reward, done, info)``."""
+        reward, info, remove = self._move(action)
+        self._respawn(np.flatnonzero(remove))
+        self.pos = self.pile.settle(self.pos, FIDELITIES[self.fidelity])
+        info["settle_steps"] = self.pile.steps_taken
+        self._labels = None
+        info["reshuffles"] = self._reshuffle_until_playable()
+        info.update(self.run_record())
+        return reward, self.done, info
+
+    def step_outcome(self, action: int) -> tuple[float, bool]:
+        """``(reward, done)`` of the move ``action``, as :meth:`step` gives them, without the
+        board after the move: no respawn, no physics, no reshuffle (a move's reward and end
+        are decided by what it pops, before the pile settles). The board is left mid-move,
+        so the game takes no further move until :meth:`restore` or :meth:`reset`. For a
+        planner's last rollout move, whose resulting state nothing reads: it saves the
+        move's physics, most of its cost."""
+        reward, _, _ = self._move(action)
+        self._labels = None
+        self._unsettled = True
+        return reward, self.done
+
+    def _move(self, action: int) -> tuple[float, dict, np.ndarray]:
+        """Everything a move decides before the pile settles: pops, blasts, crate hits, the
+        booster made, goal progress, the move count, reward and end. Returns ``(reward, info,
+        remove)``, ``remove`` the ``(n,)`` mask of items to respawn. ``info`` has its keys in
+        :meth:`step`'s order, with ``settle_steps`` and ``reshuffles`` still 0."""
         if self.done:
             raise GameOverError("this game has ended; call reset(seed) before another move")
+        if self._unsettled:
+            raise GameOverError(
+                "this game was left mid-move by step_outcome(); restore a snapshot first"
+            )
         action = int(action)
         if not 0 <= action < N_ACTIONS:
             raise ValueError(f"action is {action}; expected a tap in 0..{N_ACTIONS - 1}")
@@ -416,11 +450,7 @@ class BlastGame:
             remove[t] = False
             kind[t], self.aux[t] = made, self.rng.integers(2)
             info["booster_made"] = fx.KIND_NAMES[made]
-        self._respawn(np.flatnonzero(remove))
-        self.pos = self.pile.settle(self.pos, FIDELITIES[self.fidelity])
-        info["settle_steps"] = self.pile.steps_taken
-        self._labels = None
-        info["reshuffles"] = self._reshuffle_until_playable()
+        info["settle_steps"] = info["reshuffles"] = 0  # set by step(), after the settle
         self.moves_used += 1
         cleared = self.goals_cleared - before
         w = self.reward_weights
@@ -435,29 +465,33 @@ class BlastGame:
             reward += w.lose
             self.done = True
         info["goal_progress"] = cleared
-        info.update(self.run_record())
-        return float(reward), self.done, info
+        return float(reward), info, remove
 
     def _respawn(self, slots: np.ndarray) -> None:
         """Turn removed items into new bubbles stacked on top of their columns."""
-        if len(slots) == 0:
+        k = len(slots)
+        if k == 0:
             return
         rng, pos = self.rng, self.pos
-        self.color[slots] = np.searchsorted(self._weights_cdf, rng.random(len(slots)), "right")
-        jitter = rng.uniform(-0.15 * RADIUS, 0.15 * RADIUS, len(slots))
+        self.color[slots] = np.searchsorted(self._weights_cdf, rng.random(k), "right")
+        jitter = rng.uniform(-0.15 * RADIUS, 0.15 * RADIUS, k)
         self.kind[slots], self.hp[slots], self.aux[slots] = fx.BUBBLE, 0, 0
         staying = np.ones(self.n_items, dtype=bool)
         staying[slots] = False
-        order = slots[np.argsort(pos[slots, 1], kind="stable")]
-        xs = np.minimum(np.maximum(pos[order, 0] + jitter, RADIUS), self.width - RADIUS)
+        stay = pos[staying]
+        old = pos[slots]
+        by_height = np.argsort(old[:, 1], kind="stable")
+        order = slots[by_height]
+        xs = np.minimum(np.maximum(old[by_height, 0] + jitter, RADIUS), self.width - RADIUS)
         # Highest staying item within 1.8 R of each new column, then stack the new items in
         # order on top of it and of each other (the same maxima a one-by-one scan finds).
-        window = np.abs(pos[staying, 0][None, :] - xs[:, None]) < 1.8 * RADIUS
-        tops = np.where(window, pos[staying, 1][None, :], -np.inf).max(axis=1, initial=-np.inf)
+        reach = 1.8 * RADIUS
+        window = np.abs(stay[:, 0] - xs[:, None]) < reach
+        tops = np.where(window, stay[:, 1], -np.inf).max(axis=1, initial=-np.inf)
         placed: list[tuple[float, float]] = []
         for x, top in zip(xs.tolist(), tops.tolist(), strict=True):
             for px, py in placed:
-                if abs(px - x) < 1.8 * RADIUS and py > top:
+                if py > top and abs(px - x) < reach:
                     top = py
             if top == -np.inf:
                 top = -RADIUS

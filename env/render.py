@@ -196,27 +196,41 @@ def _backdrop_codes(width: float, height: float, size: int, pad: int) -> np.ndar
     return codes
 
 
+#: Compact channel of each item kind (-1: the item's colour) and value (-1: crate hp / 3).
+_COMPACT_CHANNEL = np.array([-1, -1, 9, fx.ROCKET + 3, fx.BOMB + 3, fx.COLOR_BOMB + 3])
+_COMPACT_VALUE = np.array([1.0, 0.5, -1.0, 1.0, 1.0, 1.0])
+
+
 def compact_grid(game) -> np.ndarray:
     """Occupancy channels ``(COMPACT_CHANNELS, 16, 16)`` float32 in [0, 1], channels first.
 
     Each item marks the grid cell holding its centre (the playfield scaled into the grid like
-    the image); channel values as in :data:`COMPACT_CHANNELS`.
+    the image); channel values as in :data:`COMPACT_CHANNELS`. Items are written in index
+    order, so where two share a cell and channel the later one's value stays.
     """
     G = COMPACT_GRID
     W, H = game.width, game.height
     scale = G / max(W, H)
     ox, oy = (G - W * scale) / 2, (G - H * scale) / 2
-    grid = np.zeros((COMPACT_CHANNELS, G, G), dtype=np.float32)
+    grid = np.zeros(COMPACT_CHANNELS * G * G, dtype=np.float32)
     pos, kind = game.pos, game.kind
     col = np.floor(ox + pos[:, 0] * scale).astype(np.int64)
     row = np.floor(oy + (H - pos[:, 1]) * scale).astype(np.int64)
-    ok = (row >= 0) & (row < G) & (col >= 0) & (col < G)
-    channel = np.where(kind == fx.CRATE, 9, np.where(kind >= fx.ROCKET, kind + 3, game.color))
-    value = np.where(kind == fx.CRATE, game.hp / 3.0, np.where(kind == fx.BALLOON, 0.5, 1.0))
-    grid[channel[ok], row[ok], col[ok]] = value[ok]
+    # Viewed unsigned, a negative index is huge: one comparison per bound instead of two.
+    ok = (row.view(np.uint64) < G) & (col.view(np.uint64) < G)
+    channel = _COMPACT_CHANNEL[kind]
+    own = channel < 0  # bubbles and balloons: the channel of their colour
+    channel[own] = game.color[own]
+    value = _COMPACT_VALUE[kind]
+    crate = kind == fx.CRATE
+    if crate.any():
+        value[crate] = game.hp[crate] / 3.0
+    cell = row * G + col
+    grid[(channel * (G * G) + cell)[ok]] = value[ok]
     balloon = ok & (kind == fx.BALLOON)
-    grid[10, row[balloon], col[balloon]] = 1.0
-    return grid
+    if balloon.any():
+        grid[10 * G * G + cell[balloon]] = 1.0
+    return grid.reshape(COMPACT_CHANNELS, G, G)
 
 
 def vector(game) -> np.ndarray:
