@@ -127,6 +127,9 @@ def observe(spec: AgentSpec, game: Any, obs_mode: str) -> dict:
 
 @lru_cache(maxsize=4)
 def _policy(folder: str):
+    from sbi_churn.errors import require
+
+    require("torch", "agents", "The PPO policy")  # names the extra, not just the module
     from .checkpoint import PPOPolicy
 
     return PPOPolicy(folder)
@@ -158,9 +161,9 @@ def drl_rollout_policy(spec: AgentSpec):
     its nearest item is a target (rejection sampling: accepted taps follow the masked
     softmax exactly). A trained policy puts ~40 % of its mass on valid taps (15 % at worst
     over 170 ladder states), so ~2.5 draws a move; after ``_MAX_DRAWS`` the mask is built."""
+    policy = _policy(spec.checkpoint)  # first: it says which extra brings torch
     from .networks import NumpyPolicyHead
 
-    policy = _policy(spec.checkpoint)
     head = NumpyPolicyHead(policy.agent)
     obs_mode = policy.obs_mode
     one_blas_thread()

@@ -31,8 +31,7 @@ replays hold at both fidelities.
 
 from __future__ import annotations
 
-import gymnasium as gym
-
+from ._extras import gymnasium as gym  # first: a missing extra is named, not a module
 from .game import N_ACTIONS, BlastGame, GameOverError, GameSnapshot, RewardWeights
 from .gym_env import ENV_ID, BlastPuzzleEnv
 from .ladder import LADDER_SEED, N_LEVELS, generate_ladder, is_spike, ladder, write_ladder

@@ -135,7 +135,7 @@ def agent_runs(runs: pd.DataFrame, agent: str) -> pd.DataFrame:
         agents = ", ".join(sorted(runs["agent"].unique()))
         raise TableError(
             f"no runs of agent {agent!r}",
-            source="runs",
+            source=runs.attrs.get("source", "runs"),
             column="agent",
             expected=f"one of the agents in the table ({agents})",
         )

@@ -42,7 +42,7 @@ def read_raw(path: str | Path) -> pd.DataFrame:
         )
     try:
         if fmt == "csv":
-            return pd.read_csv(path, skipinitialspace=True, **_CSV_FLOATS)
+            return _check_delimiter(pd.read_csv(path, skipinitialspace=True, **_CSV_FLOATS), path)
         return pd.read_parquet(path)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, OSError) as exc:
         first_line = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
@@ -61,13 +61,35 @@ def read_raw(path: str | Path) -> pd.DataFrame:
         raise
 
 
+def _check_delimiter(df: pd.DataFrame, path: Path) -> pd.DataFrame:
+    """``df``, unless its one column is a whole header separated by something else than commas.
+
+    Spreadsheets in many locales save "CSV" with semicolons; read as commas, the header becomes
+    one column named ``level;pass_rate;...``, and the contract would only say ``level`` is
+    missing.
+    """
+    if len(df.columns) == 1:
+        header = str(df.columns[0])
+        for separator, name in ((";", "semicolons"), ("\t", "tabs")):
+            if separator in header:
+                raise TableError(
+                    f"the header {header!r} is separated by {name}, not commas",
+                    source=str(path),
+                    expected="comma-separated values (from a spreadsheet: save as "
+                    "'CSV UTF-8 (comma delimited)')",
+                )
+    return df
+
+
 def read_table(
     path: str | Path, kind: TableKind | None = None, *, n_levels: int | None = None
 ) -> tuple[TableKind, pd.DataFrame]:
     """Read and validate a table; return its kind (given or detected) and the table."""
     df = read_raw(path)
     kind = kind or detect_kind(list(df.columns))
-    return kind, validate(df, kind, source=str(path), n_levels=n_levels)
+    table = validate(df, kind, source=str(path), n_levels=n_levels)
+    table.attrs["source"] = str(path)  # later errors about this table can name its file
+    return kind, table
 
 
 def read_runs(path: str | Path, *, n_levels: int | None = None) -> pd.DataFrame:

@@ -87,8 +87,15 @@ def predictor_to_arviz(predictor: Any) -> Any:
         "pass_rate_obs": predictor.observed_["pass_rate"].to_numpy(dtype=float),
         "churn_rate_obs": predictor.observed_["churn_rate"].to_numpy(dtype=float),
     }
-    return azc.to_arviz(
-        predictor.mcmc_,
+    stats = predictor.sample_stats_
+    sample_stats = {
+        arviz_name: stats[numpyro_name]
+        for arviz_name, numpyro_name in _EXTRA_FIELDS.items()
+        if numpyro_name in stats
+    }
+    return azc.from_draws(
+        predictor.draws_,
+        sample_stats=sample_stats,
         posterior_predictive=posterior_predictive,
         observed=observed,
         log_likelihood=predictor.log_likelihood(),
@@ -183,10 +190,14 @@ def load_model(directory: str | Path) -> Any:
     import importlib
 
     directory = Path(directory)
+    if not directory.is_dir():
+        raise SbiChurnError(
+            f"{directory}: no such folder; point at the output folder of 'sbi-churn fit'"
+        )
     missing = [name for name in MODEL_FILES if not (directory / name).is_file()]
     if missing:
         raise SbiChurnError(
-            f"{directory}: not a stored model, {', '.join(missing)} missing; point at the "
+            f"{directory}: not a stored model ({', '.join(missing)} missing); point at the "
             "output folder of 'sbi-churn fit'"
         )
     meta = json.loads((directory / "model.json").read_text())

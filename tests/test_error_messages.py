@@ -126,18 +126,29 @@ _NO_EXTRAS = (
 )
 
 
+# A command that needs torch names the agents extra, which brings the game too: one install.
 @pytest.mark.parametrize(
-    ("args", "extras"),
+    ("args", "extra"),
     [
-        (["ladder", "sheet", "sheet.png"], ("game",)),
-        (["playtest", "--agent", "greedy", "--levels", "1", "--out", "r.csv"], ("game", "agents")),
-        (["train-ppo", "--out", "ckpt"], ("game", "agents")),
-        (["table2", "--checkpoint", ".", "--out", "t2"], ("game", "agents")),
-        (["benchmark", "curves", "--out", "bench", "--levels", "1"], ("game",)),
+        (["ladder", "sheet", "sheet.png"], "game"),
+        (["playtest", "--agent", "greedy", "--levels", "1", "--out", "r.csv"], "game"),
+        (["playtest", "--agent", "ppo", "--levels", "1", "--out", "r.csv"], "agents"),
+        (["playtest", "--agent", "mcts-drl-myopic", "--levels", "1", "--out", "r.csv"], "agents"),
+        (["train-ppo", "--out", "ckpt"], "agents"),
+        (["table2", "--checkpoint", ".", "--out", "t2"], "agents"),
+        (["benchmark", "curves", "--out", "bench", "--levels", "1"], "game"),
     ],
-    ids=["ladder", "playtest", "train-ppo", "table2", "benchmark-curves"],
+    ids=[
+        "ladder",
+        "playtest-greedy",
+        "playtest-ppo",
+        "playtest-mcts-drl",
+        "train-ppo",
+        "table2",
+        "benchmark-curves",
+    ],
 )
-def test_a_command_without_its_extra_says_which_extra_to_install(args, extras, tmp_path):
+def test_a_command_without_its_extra_says_which_extra_to_install(args, extra, tmp_path):
     result = subprocess.run(
         [sys.executable, "-c", _NO_EXTRAS, *args],
         cwd=tmp_path,
@@ -148,7 +159,55 @@ def test_a_command_without_its_extra_says_which_extra_to_install(args, extras, t
     assert result.returncode == 1
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("Error: "), result.stderr[-2000:]
-    assert any(f"pip install 'sbi-churn[{extra}]'" in lines[0] for extra in extras)
+    assert f"pip install 'sbi-churn[{extra}]'" in lines[0]
+
+
+@pytest.mark.parametrize(
+    ("code", "extra"),
+    [
+        ("import sbi_churn.env", "game"),
+        ("from sbi_churn.env.physics import FIDELITIES", "game"),
+        ("from sbi_churn.agents.players import _policy; _policy('ckpt')", "agents"),
+    ],
+    ids=["env", "env-submodule", "ppo-policy"],
+)
+def test_python_code_without_an_extra_ends_in_one_line_naming_it(code, extra, tmp_path):
+    # What a script or notebook shows: the traceback's last line is the whole story.
+    if extra == "agents" and importlib.util.find_spec("pymunk") is None:
+        pytest.skip("the agents without torch are reached only where the game is installed")
+    hide = "pymunk', 'gymnasium', 'torch" if extra == "game" else "torch"
+    program = f"import sys\nfor name in ('{hide}',):\n    sys.modules[name] = None\n{code}\n"
+    result = subprocess.run(
+        [sys.executable, "-c", program], cwd=tmp_path, capture_output=True, text=True, timeout=300
+    )
+    assert result.returncode == 1
+    last = result.stderr.strip().splitlines()[-1]
+    assert last.startswith("sbi_churn.errors.MissingExtraError: "), result.stderr[-2000:]
+    assert f"pip install 'sbi-churn[{extra}]'" in last
+
+
+def test_a_csv_separated_by_semicolons_says_so_and_how_to_save_it(tmp_path):
+    human = pd.read_csv(DATA / "human.csv")
+    human.to_csv(tmp_path / "human.csv", sep=";", index=False)
+    line = cli_error(["validate", str(tmp_path / "human.csv")])
+    assert "human.csv: the header 'level;pass_rate;churn_rate" in line
+    assert "separated by semicolons, not commas" in line and "comma delimited" in line
+
+
+def test_features_for_an_agent_not_in_the_runs_names_the_file_and_the_agents_it_has(tmp_path):
+    line = cli_error(
+        ["features", str(DATA / "runs.csv"), "--agent", "mcts", "--set", "F3", "--out", "f"]
+    )
+    assert "runs.csv, column 'agent': no runs of agent 'mcts'" in line
+    assert "one of the agents in the table (ppo)" in line
+
+
+def test_predict_from_a_missing_folder_says_so_and_where_fits_come_from(tmp_path):
+    features = tmp_path / "features.csv"
+    pd.DataFrame({"level": [1, 2], "pass_mean": [0.5, 0.4]}).to_csv(features, index=False)
+    args = ["predict", "--posterior", str(tmp_path / "my_fit"), "--features", str(features)]
+    line = cli_error([*args, "--out", str(tmp_path / "out")])
+    assert "my_fit: no such folder" in line and "output folder of 'sbi-churn fit'" in line
 
 
 def test_predict_from_a_folder_that_is_not_a_fit_says_where_fits_come_from(tmp_path):
@@ -165,4 +224,4 @@ def test_predict_from_a_folder_that_is_not_a_fit_says_where_fits_come_from(tmp_p
             str(tmp_path / "out"),
         ]
     )
-    assert "sbi-churn fit" in line
+    assert "not a stored model (model.json, " in line and "sbi-churn fit" in line

@@ -85,10 +85,11 @@ def playtest(
     """
     from ..errors import require
 
+    if agent == "ppo" or agent.startswith("mcts-drl"):
+        # torch first: the agents extra brings the game too, so one install fixes both.
+        require("torch", "agents", f"The {agent} player")
     require("pymunk", "game", "Playtesting")
     require("gymnasium", "game", "Playtesting")
-    if agent == "ppo" or agent.startswith("mcts-drl"):
-        require("torch", "agents", f"The {agent} player")
     from sbi_churn.agents.players import AgentSpec
     from sbi_churn.agents.runner import parse_levels
     from sbi_churn.agents.runner import playtest as run_playtest

@@ -68,8 +68,9 @@ def table2(
     """Play the paper's Table 2 experiment and write it as Markdown and CSV (resumable)."""
     from ..errors import require
 
-    require("pymunk", "game", "The Table 2 experiment")
+    # torch first: the agents extra brings the game too, so one install fixes both.
     require("torch", "agents", "The Table 2 experiment")
+    require("pymunk", "game", "The Table 2 experiment")
     from sbi_churn.agents.runner import parse_levels
     from sbi_churn.agents.table2 import run_table2
     from sbi_churn.io import read_human

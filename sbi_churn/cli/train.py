@@ -68,8 +68,9 @@ def train(
     """Train one PPO policy across LEVELS (paper hyperparameters), resuming from OUT."""
     from ..errors import require
 
-    require("pymunk", "game", "Training PPO")
+    # torch first: the agents extra brings the game too, so one install fixes both.
     require("torch", "agents", "Training PPO")
+    require("pymunk", "game", "Training PPO")
     from sbi_churn.agents.ppo import PPOConfig, train_ppo
     from sbi_churn.agents.runner import parse_levels
     from sbi_churn.agents.vec_env import EnvSpec
