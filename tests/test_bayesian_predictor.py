@@ -172,6 +172,21 @@ def test_posterior_predictive_and_log_likelihood_have_chain_draw_shapes(fitted):
     assert set(diag) == {"divergences", "mean_steps", "max_rhat", "min_bulk_ess"}
 
 
+def test_log_likelihood_from_stored_rates_equals_numpyro_rerunning_the_model(fitted):
+    import numpyro.infer
+
+    from sbi_churn.population.bayes_model import population_model
+
+    model, _, _, _ = fitted
+    few = {k: v[:, :5] for k, v in model.draws_.items()}  # a few draws keep it quick
+    expected = numpyro.infer.log_likelihood(
+        population_model, few, batch_ndims=2, **model.model_kwargs_
+    )
+    ours = model.log_likelihood()
+    for site, values in expected.items():
+        np.testing.assert_allclose(ours[site][:, :5], np.asarray(values), rtol=1e-5, atol=1e-4)
+
+
 def test_predict_before_fit_raises_not_fitted():
     features, _, _ = simulate_dataset(5, 2, seed=0, grid=GRID)
     with pytest.raises(NotFittedError):

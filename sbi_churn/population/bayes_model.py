@@ -87,6 +87,8 @@ __all__ = [
     "GLOBAL_SITES",
     "POPULATION_SITES",
     "TRUE_PARAMS",
+    "churn_observation",
+    "observation_distributions",
     "population_model",
     "population_params",
     "predictive_precision",
@@ -243,27 +245,40 @@ def population_model(
 
     kappa_p = numpyro.sample("pass_precision", dist.LogNormal(np.log(100.0), 1.5))
     kappa_c = numpyro.sample("churn_precision", dist.LogNormal(np.log(300.0), 1.5))
-    mu_p = jnp.clip(pass_mean[observed_levels], _RATE_FLOOR, 1.0 - _RATE_FLOOR)
-    mu_c = jnp.clip(churn_mean[observed_levels], _RATE_FLOOR, 1.0 - _RATE_FLOOR)
-    n_obs = len(observed_levels)
-    with numpyro.plate("observed_level", n_obs):
-        phi = predictive_precision(kappa_p, None if players is None else jnp.asarray(players))
-        numpyro.sample("pass_rate_obs", dist.Beta(mu_p * phi, (1.0 - mu_p) * phi), obs=pass_rate)
-        if players is None:
-            numpyro.sample(
-                "churn_rate_obs", dist.Beta(mu_c * kappa_c, (1.0 - mu_c) * kappa_c), obs=churn_rate
-            )
-        else:
-            n = jnp.asarray(players)
-            count = None if churn_rate is None else jnp.round(jnp.asarray(churn_rate) * n)
-            numpyro.sample(
-                "churn_rate_obs",
-                # Integer trials: the Beta-binomial's sampler (predictive draws) needs them.
-                dist.BetaBinomial(
-                    mu_c * kappa_c, (1.0 - mu_c) * kappa_c, total_count=n.astype(jnp.int32)
-                ),
-                obs=count,
-            )
+    n = None if players is None else jnp.asarray(players)
+    pass_dist, churn_dist = observation_distributions(
+        pass_mean[observed_levels], churn_mean[observed_levels], kappa_p, kappa_c, n
+    )
+    with numpyro.plate("observed_level", len(observed_levels)):
+        numpyro.sample("pass_rate_obs", pass_dist, obs=pass_rate)
+        numpyro.sample("churn_rate_obs", churn_dist, obs=churn_observation(churn_rate, n))
+
+
+def observation_distributions(pass_mean, churn_mean, pass_precision, churn_precision, players):
+    """The likelihood of one level's telemetry given its mean-field rates (module docstring).
+
+    Shapes broadcast: rates ``(..., n_obs)`` with precisions ``(..., 1)`` score many draws at
+    once. Returns ``(pass_dist, churn_dist)``; with ``players`` the churn distribution is over
+    the *count* of churned players (see :func:`churn_observation`).
+    """
+    mu_p = jnp.clip(pass_mean, _RATE_FLOOR, 1.0 - _RATE_FLOOR)
+    mu_c = jnp.clip(churn_mean, _RATE_FLOOR, 1.0 - _RATE_FLOOR)
+    phi = predictive_precision(pass_precision, players)
+    pass_dist = dist.Beta(mu_p * phi, (1.0 - mu_p) * phi)
+    a_c, b_c = mu_c * churn_precision, (1.0 - mu_c) * churn_precision
+    if players is None:
+        return pass_dist, dist.Beta(a_c, b_c)
+    # Integer trials: the Beta-binomial's sampler (predictive draws) needs them.
+    return pass_dist, dist.BetaBinomial(
+        a_c, b_c, total_count=jnp.asarray(players).astype(jnp.int32)
+    )
+
+
+def churn_observation(churn_rate, players):
+    """What the churn likelihood scores: the rate, or with ``players`` the churned count."""
+    if churn_rate is None or players is None:
+        return churn_rate
+    return jnp.round(jnp.asarray(churn_rate) * players)
 
 
 TRUE_PARAMS = {

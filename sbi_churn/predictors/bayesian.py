@@ -6,8 +6,12 @@ Fitted state (scikit-learn style, trailing underscore):
 
 ``mcmc_``
     the :class:`numpyro.infer.MCMC` object (its samples grouped by chain feed ArviZ);
+``draws_``, ``sample_stats_``
+    posterior draws and sampler statistics (``diverging``, ``num_steps``, ``energy``) as numpy
+    arrays ``(n_chains, n_draws, ...)``, copied off the devices once after sampling (JAX
+    operations on the device-sharded originals would each compile a program);
 ``samples_``
-    dict of posterior draws, chains flattened, each ``(n_draws, ...)``;
+    dict of posterior draws, chains flattened, each ``(n_chains * n_draws, ...)``;
 ``feature_mean_``, ``feature_scale_``
     the standardisation of the features, from the fitted sequence;
 ``features_fit_``
@@ -155,7 +159,9 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
             **self.model_kwargs_,
         )
         self.chain_method_ = method
-        self.samples_ = {k: np.asarray(v) for k, v in self.mcmc_.get_samples().items()}
+        self.draws_ = _to_host(self.mcmc_.get_samples(group_by_chain=True))
+        self.sample_stats_ = _to_host(self.mcmc_.get_extra_fields(group_by_chain=True))
+        self.samples_ = {k: v.reshape(-1, *v.shape[2:]) for k, v in self.draws_.items()}
 
     def _model_kwargs(self, x_std: np.ndarray) -> dict[str, Any]:
         from ..population.typegrid import TypeGrid
@@ -178,16 +184,30 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         """Pointwise log-likelihood of the telemetry, ``(n_chains, n_draws, n_obs)`` per site.
 
         Sites ``pass_rate_obs`` and ``churn_rate_obs`` (the latter on the count scale when the
-        Human table has ``players``), in the order of :attr:`observed_levels_`.
+        Human table has ``players``), in the order of :attr:`observed_levels_`. Scored from
+        the stored mean-field rates (``*_rate_latent``) with the model's own likelihood, so the
+        mean field is not evaluated again.
         """
-        from numpyro.infer import log_likelihood
-
-        from ..population.bayes_model import population_model
+        from ..population.bayes_model import churn_observation, observation_distributions
 
         self._check_fitted()
-        grouped = self.mcmc_.get_samples(group_by_chain=True)
-        values = log_likelihood(population_model, grouped, batch_ndims=2, **self.model_kwargs_)
-        return {k: np.asarray(v) for k, v in values.items()}
+        kw = self.model_kwargs_
+        at = np.asarray(kw["observed_levels"])
+        draws = self.draws_
+        players = kw["players"]
+        pass_dist, churn_dist = observation_distributions(
+            draws["pass_rate_latent"][..., at],
+            draws["churn_rate_latent"][..., at],
+            draws["pass_precision"][..., None],
+            draws["churn_precision"][..., None],
+            players,
+        )
+        return {
+            "pass_rate_obs": np.asarray(pass_dist.log_prob(kw["pass_rate"])),
+            "churn_rate_obs": np.asarray(
+                churn_dist.log_prob(churn_observation(kw["churn_rate"], players))
+            ),
+        }
 
     def diagnostics(self) -> dict[str, float]:
         """Divergences, mean leapfrog steps per draw, worst R-hat and bulk ESS of globals."""
@@ -196,8 +216,8 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         from ..population.bayes_model import GLOBAL_SITES
 
         self._check_fitted()
-        extra = self.mcmc_.get_extra_fields()
-        stats = summary(self.mcmc_.get_samples(group_by_chain=True))
+        extra = self.sample_stats_
+        stats = summary(self.draws_)
         rhat = [np.max(stats[k]["r_hat"]) for k in GLOBAL_SITES]
         ess = [np.min(stats[k]["n_eff"]) for k in GLOBAL_SITES]
         return {
@@ -206,6 +226,13 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
             "max_rhat": float(np.max(rhat)),
             "min_bulk_ess": float(np.min(ess)),
         }
+
+
+def _to_host(arrays: dict) -> dict[str, np.ndarray]:
+    """Device arrays to numpy in one transfer."""
+    import jax
+
+    return {k: np.asarray(v) for k, v in jax.device_get(dict(arrays)).items()}
 
 
 def _check_rates(human: pd.DataFrame) -> pd.DataFrame:
