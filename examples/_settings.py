@@ -1,35 +1,52 @@
-"""Command-line settings shared by the Bayesian examples (small values make them quick)."""
+"""Command-line settings shared by the Bayesian examples (``--quick`` makes them fast)."""
 
 from __future__ import annotations
 
 import argparse
 
+#: ``--quick``: 1 chain x (25 warm-up + 25 draws), trees of at most 2^4 - 1 leapfrog steps and a
+#: 4-skill x 8-failure type grid. Enough to see what a script prints and writes, in seconds
+#: once JAX has compiled the model; the diagnostics rightly call such a fit too short.
+QUICK = {
+    "chains": 1,
+    "warmup": 25,
+    "draws": 25,
+    "max_tree_depth": 4,
+    "grid_skill": 4,
+    "grid_failures": 8,
+}
+
 
 def sampler_arguments(description: str) -> argparse.ArgumentParser:
     """A parser with the NUTS and type-grid settings of ``BayesianPopulationPredictor``.
 
-    The defaults are those of a real fit; ``--chains 1 --warmup 50 --draws 50 --grid-skill 6
-    --grid-failures 10`` runs in about a minute (the examples' tests use such settings).
+    The defaults are those of a real fit (minutes); ``--quick`` replaces them by :data:`QUICK`.
     """
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--chains", type=int, default=4, help="NUTS chains")
     parser.add_argument("--warmup", type=int, default=500, help="warm-up draws per chain")
     parser.add_argument("--draws", type=int, default=500, help="kept draws per chain")
+    parser.add_argument("--max-tree-depth", type=int, default=8, help="NUTS tree depth cap")
     parser.add_argument("--grid-skill", type=int, default=16, help="skill quadrature nodes")
     parser.add_argument("--grid-failures", type=int, default=40, help="largest persistence")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--quick", action="store_true", help="a rough fit in seconds, to try the script"
+    )
     return parser
 
 
 def predictor(args: argparse.Namespace):
-    """The Bayesian population predictor with the parsed settings."""
+    """The Bayesian population predictor with the parsed settings (``--quick`` wins)."""
     from sbi_churn.predictors.bayesian import BayesianPopulationPredictor
 
+    settings = {**vars(args), **QUICK} if args.quick else vars(args)
     return BayesianPopulationPredictor(
-        num_chains=args.chains,
-        num_warmup=args.warmup,
-        num_samples=args.draws,
-        n_skill=args.grid_skill,
-        max_failures=args.grid_failures,
+        num_chains=settings["chains"],
+        num_warmup=settings["warmup"],
+        num_samples=settings["draws"],
+        max_tree_depth=settings["max_tree_depth"],
+        n_skill=settings["grid_skill"],
+        max_failures=settings["grid_failures"],
         seed=args.seed,
     )

@@ -8,6 +8,7 @@ retention curve with its band. A short fit will (rightly) fail some checks: the 
 what each failure means and what to try.
 
     python examples/diagnostics_and_plots.py --out diagnostics-example
+    python examples/diagnostics_and_plots.py --levels 12 --quick   # a rough look, warnings
 """
 
 from __future__ import annotations

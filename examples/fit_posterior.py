@@ -6,9 +6,8 @@ computes F3 features, fits the model with NUTS, and prints the posterior summary
 population parameters through :func:`sbi_churn.arviz_compat.summary`, which gives the same
 table on ArviZ 0.x (``InferenceData``) and 1.x (``DataTree``).
 
-    python examples/fit_posterior.py                       # a real fit (minutes)
-    python examples/fit_posterior.py --levels 12 --chains 1 --warmup 50 --draws 50 \
-        --grid-skill 6 --grid-failures 10                  # a quick look
+    python examples/fit_posterior.py                   # a real fit (minutes)
+    python examples/fit_posterior.py --levels 12 --quick  # a rough look (seconds once compiled)
 """
 
 from __future__ import annotations

@@ -7,6 +7,7 @@ computes F3 features, fits the Bayesian population model and writes one row per 
 90 % credible intervals, the new levels (without telemetry) included.
 
     python examples/own_data.py --runs my_runs.csv --human my_human.csv --agent ppo
+    python examples/own_data.py --quick        # the bundled tiny tables, a rough fit
 """
 
 from __future__ import annotations

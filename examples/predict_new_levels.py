@@ -8,8 +8,7 @@ features cannot explain. The tables are simulated (:mod:`sbi_churn.synthetic`), 
 also prints the new levels' simulated telemetry, which the fit never saw.
 
     python examples/predict_new_levels.py --released 30 --new 6
-    python examples/predict_new_levels.py --released 10 --new 3 --chains 1 --warmup 50 \
-        --draws 50 --grid-skill 6 --grid-failures 10      # a quick look
+    python examples/predict_new_levels.py --released 9 --new 3 --quick   # a rough look
 """
 
 from __future__ import annotations

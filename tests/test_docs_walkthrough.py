@@ -3,9 +3,10 @@
 The test reads ``docs/howto/own-data.md``, takes every code block marked with
 ``<!-- walkthrough -->`` in page order, and runs it in a fresh folder holding a copy of the tiny
 example tables (``examples/data/``), as the page tells the reader to: shell blocks line by line
-with ``bash``, Python blocks with this interpreter. The only change is small MCMC settings for
-``sbi-churn fit`` (options given twice: click keeps the last), so the walkthrough runs in
-minutes; the page itself shows the real defaults.
+with ``bash``, Python blocks with this interpreter. The only change is quick MCMC settings for
+``sbi-churn fit`` (options given twice: click keeps the last; the page itself shows the real
+defaults), and the ``quick_jax_env`` fixture (``conftest.py``), which shares compiled code
+between the commands and between sessions.
 """
 
 from __future__ import annotations
@@ -22,8 +23,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "howto" / "own-data.md"
 MARK = "<!-- walkthrough -->"
-SMALL_FIT = " --chains 1 --warmup 50 --draws 50 --grid-skill 6 --grid-failures 10"
-TIMEOUT = float(os.environ.get("SBI_CHURN_EXAMPLE_TIMEOUT", "1800"))
+SMALL_FIT = " --chains 1 --warmup 25 --draws 25 --grid-skill 4 --grid-failures 8"
+TIMEOUT = float(os.environ.get("SBI_CHURN_EXAMPLE_TIMEOUT", "600"))
 
 
 def walkthrough_blocks(text: str) -> list[tuple[str, str]]:
@@ -56,7 +57,7 @@ def test_readme_points_newcomers_to_the_docs():
     or importlib.util.find_spec("sbi_churn.predictors.bayesian") is None,
     reason="the walkthrough fits the Bayesian model (numpyro)",
 )
-def test_walkthrough_commands_give_predictions_for_the_example_csvs(tmp_path):
+def test_walkthrough_commands_give_predictions_for_the_example_csvs(tmp_path, quick_jax_env):
     (tmp_path / "examples").mkdir()
     for name in ("runs.csv", "human.csv"):
         (tmp_path / "examples" / "data").mkdir(exist_ok=True)
@@ -64,9 +65,8 @@ def test_walkthrough_commands_give_predictions_for_the_example_csvs(tmp_path):
             (ROOT / "examples" / "data" / name).read_bytes()
         )
     env = {
-        **os.environ,
+        **quick_jax_env,
         "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
-        "MPLBACKEND": "Agg",
     }
     outputs = []
     for language, code in walkthrough_blocks(PAGE.read_text()):

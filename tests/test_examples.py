@@ -1,10 +1,12 @@
 """Every example script runs on small settings and prints what its docstring promises.
 
-Each script runs in a subprocess, as a user would run it, with the sampler and type grid made
-small (1 chain x (50 warm-up + 50 draws), a 6 x 10 grid). The examples share one persistent
-JAX compilation cache for the session, so the compiled sampler of one fit is reused by an
-example that fits the same model on the same data. On a loaded 2-core machine one fit still
-takes minutes; ``SBI_CHURN_EXAMPLE_TIMEOUT`` (seconds, default 1800) bounds each script.
+Each script runs in a subprocess, as a user would run it, with ``--quick`` (1 chain x (25
+warm-up + 25 draws), trees of at most 15 leapfrog steps, a 4 x 8 type grid: see
+``examples/_settings.py``). Sampling then takes seconds; compiling the model is most of what
+is left, and the ``quick_jax_env`` fixture (``conftest.py``) shares compiled code between the
+scripts and between sessions: ``fit_posterior.py`` and ``diagnostics_and_plots.py`` fit the
+same data, so the second reuses the first's sampler, and a second session compiles nothing.
+``SBI_CHURN_EXAMPLE_TIMEOUT`` (seconds, default 600) bounds each script.
 
 Examples needing the game or torch (``play_level.py``, ``save_episode_gif.py``,
 ``playtest_mcts.py``) are tested by their owners' test files.
@@ -24,9 +26,8 @@ import pandas as pd
 import pytest
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-SMALL = ["--chains", "1", "--warmup", "50", "--draws", "50"]
-SMALL += ["--grid-skill", "6", "--grid-failures", "10"]
-TIMEOUT = float(os.environ.get("SBI_CHURN_EXAMPLE_TIMEOUT", "1800"))
+SMALL = ["--quick"]
+TIMEOUT = float(os.environ.get("SBI_CHURN_EXAMPLE_TIMEOUT", "600"))
 
 pytestmark = pytest.mark.skipif(
     importlib.util.find_spec("numpyro") is None
@@ -35,19 +36,8 @@ pytestmark = pytest.mark.skipif(
 )
 
 
-@pytest.fixture(scope="module")
-def jax_cache(tmp_path_factory) -> Path:
-    return tmp_path_factory.mktemp("jax_cache")
-
-
-def run_example(name: str, args: list[str], cwd: Path, cache: Path) -> str:
+def run_example(name: str, args: list[str], cwd: Path, env: dict[str, str]) -> str:
     """Run ``examples/NAME`` with ``args`` in ``cwd``; return its stdout (fail on error)."""
-    env = {
-        **os.environ,
-        "MPLBACKEND": "Agg",
-        "JAX_COMPILATION_CACHE_DIR": str(cache),
-        "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
-    }
     result = subprocess.run(
         [sys.executable, str(EXAMPLES / name), *args],
         cwd=cwd,
@@ -60,11 +50,11 @@ def run_example(name: str, args: list[str], cwd: Path, cache: Path) -> str:
     return result.stdout
 
 
-def test_fit_posterior_prints_an_arviz_summary_of_every_global_parameter(tmp_path, jax_cache):
+def test_fit_posterior_prints_an_arviz_summary_of_every_global_parameter(tmp_path, quick_jax_env):
     from sbi_churn.population.bayes_model import GLOBAL_SITES
 
     out = run_example(
-        "fit_posterior.py", ["--levels", "12", "--runs", "20", *SMALL], tmp_path, jax_cache
+        "fit_posterior.py", ["--levels", "12", "--runs", "20", *SMALL], tmp_path, quick_jax_env
     )
     assert "Posterior of the population model, 12 levels" in out
     header = next(line for line in out.splitlines() if line.split()[:2] == ["mean", "sd"])
@@ -78,12 +68,12 @@ def test_fit_posterior_prints_an_arviz_summary_of_every_global_parameter(tmp_pat
             assert lo <= mean <= hi
 
 
-def test_predict_new_levels_gives_wider_intervals_to_new_levels(tmp_path, jax_cache):
-    args = ["--released", "12", "--new", "3", *SMALL]
-    out = run_example("predict_new_levels.py", args, tmp_path, jax_cache)
-    assert "New levels 13..15, 90% intervals:" in out
-    table = [line.split() for line in out.splitlines() if re.match(r"^\s*1[345]\s", line)]
-    assert [int(row[0]) for row in table] == [13, 14, 15]
+def test_predict_new_levels_gives_wider_intervals_to_new_levels(tmp_path, quick_jax_env):
+    args = ["--released", "9", "--new", "3", *SMALL]
+    out = run_example("predict_new_levels.py", args, tmp_path, quick_jax_env)
+    assert "New levels 10..12, 90% intervals:" in out
+    table = [line.split() for line in out.splitlines() if re.match(r"^\s*1[012]\s", line)]
+    assert [int(row[0]) for row in table] == [10, 11, 12]
     for row in table:
         churn, lo, hi, pass_rate, truth = map(float, row[1:6])
         assert 0 <= lo <= churn <= hi <= 1 and 0 <= pass_rate <= 1 and 0 <= truth <= 1
@@ -94,13 +84,13 @@ def test_predict_new_levels_gives_wider_intervals_to_new_levels(tmp_path, jax_ca
 
 
 def test_diagnostics_and_plots_warns_on_a_short_single_chain_fit_and_writes_plots(
-    tmp_path, jax_cache
+    tmp_path, quick_jax_env
 ):
     out = run_example(
         "diagnostics_and_plots.py",
         ["--levels", "12", "--runs", "20", "--out", "diag", *SMALL],
         tmp_path,
-        jax_cache,
+        quick_jax_env,
     )
     assert "check(s) failed:" in out
     assert "Only one chain was run" in out and "--chains 4" in out
@@ -110,8 +100,8 @@ def test_diagnostics_and_plots_warns_on_a_short_single_chain_fit_and_writes_plot
     assert (tmp_path / "diag" / "diagnostics.md").read_text().startswith("# Posterior diagnostics")
 
 
-def test_own_data_predicts_every_level_of_the_tiny_csvs_with_intervals(tmp_path, jax_cache):
-    out = run_example("own_data.py", ["--out", "predictions.csv", *SMALL], tmp_path, jax_cache)
+def test_own_data_predicts_every_level_of_the_tiny_csvs_with_intervals(tmp_path, quick_jax_env):
+    out = run_example("own_data.py", ["--out", "predictions.csv", *SMALL], tmp_path, quick_jax_env)
     assert "Wrote predictions.csv (12 levels, 3 new)." in out
     table = pd.read_csv(tmp_path / "predictions.csv")
     assert table["level"].tolist() == list(range(1, 13))
