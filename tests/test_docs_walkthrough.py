@@ -48,6 +48,15 @@ def test_walkthrough_marks_shell_and_python_blocks_in_reading_order():
     ]
 
 
+def test_the_tables_shown_on_the_page_are_the_first_rows_of_the_example_files():
+    shown = re.findall(r"```text\n(level,.*?)\n```", PAGE.read_text(), flags=re.S)
+    heads = []
+    for name in ("runs.csv", "human.csv"):
+        lines = (ROOT / "examples" / "data" / name).read_text().splitlines()
+        heads.append("\n".join(lines[: len(shown[len(heads)].splitlines())]))
+    assert shown == heads
+
+
 def test_readme_points_newcomers_to_the_docs():
     assert "docs/" in (ROOT / "README.md").read_text()
 
