@@ -23,7 +23,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "howto" / "own-data.md"
 MARK = "<!-- walkthrough -->"
-SMALL_FIT = " --chains 1 --warmup 25 --draws 25 --grid-skill 4 --grid-failures 8"
+SMALL_FIT = " --chains 1 --warmup 25 --draws 25 --max-tree-depth 4 --grid-skill 4 --grid-failures 8"
 TIMEOUT = float(os.environ.get("SBI_CHURN_EXAMPLE_TIMEOUT", "600"))
 
 

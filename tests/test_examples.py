@@ -8,8 +8,9 @@ scripts and between sessions: ``fit_posterior.py`` and ``diagnostics_and_plots.p
 same data, so the second reuses the first's sampler, and a second session compiles nothing.
 ``SBI_CHURN_EXAMPLE_TIMEOUT`` (seconds, default 600) bounds each script.
 
-Examples needing the game or torch (``play_level.py``, ``save_episode_gif.py``,
-``playtest_mcts.py``) are tested by their owners' test files.
+``playtest_mcts.py`` (extra ``agents``) plays one run of level 1 with the committed PPO
+checkpoint at 2 MCTS iterations a move; ``play_level.py`` and ``save_episode_gif.py`` (extra
+``play``) are tested in ``test_env_tools.py``.
 """
 
 from __future__ import annotations
@@ -119,3 +120,18 @@ def test_example_data_are_valid_tables_with_new_levels_beyond_the_telemetry():
     assert sorted(runs["level"].unique()) == list(range(1, 13))
     assert human["level"].tolist() == list(range(1, 10))
     assert ((human["pass_rate"] > 0) & (human["pass_rate"] < 1)).all()
+
+
+@pytest.mark.skipif(
+    importlib.util.find_spec("torch") is None or importlib.util.find_spec("pymunk") is None,
+    reason="MCTS with PPO rollouts needs the agents extra (torch, the game)",
+)
+def test_playtest_mcts_writes_the_runs_and_prints_the_table2_summary(tmp_path, quick_jax_env):
+    checkpoint = EXAMPLES.parent / "agents" / "checkpoints" / "ppo_ladder"
+    args = ["--checkpoint", str(checkpoint), "--levels", "1", "--runs", "1", "--iterations", "2"]
+    out = run_example("playtest_mcts.py", [*args, "--out", "runs.csv"], tmp_path, quick_jax_env)
+    runs = pd.read_csv(tmp_path / "runs.csv")
+    assert runs[["level", "agent", "run"]].values.tolist() == [[1, "mcts-drl-myopic", 0]]
+    summary = out.splitlines()[0].split()
+    assert summary[:3] == ["agent", "level", "pass_rate"] and "iterations" in summary
+    assert re.search(r"\d+\.\d\d s per decision on average; table in runs.csv$", out.strip())

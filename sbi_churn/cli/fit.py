@@ -48,6 +48,14 @@ from ._posterior_report import (
     help="NUTS target acceptance; raise it (0.95) if the fit reports divergences.",
 )
 @click.option(
+    "--max-tree-depth",
+    type=click.IntRange(min=1),
+    default=8,
+    show_default=True,
+    help="NUTS tree depth cap (at most 2^depth - 1 leapfrog steps a draw); a low cap "
+    "makes a quick rough fit.",
+)
+@click.option(
     "--grid-skill",
     type=click.IntRange(min=2),
     default=16,
@@ -71,6 +79,7 @@ def fit(
     seed: int,
     interval: float,
     target_accept: float,
+    max_tree_depth: int,
     grid_skill: int,
     grid_failures: int,
 ) -> None:
@@ -100,6 +109,7 @@ def fit(
         num_warmup=warmup,
         num_samples=draws,
         target_accept=target_accept,
+        max_tree_depth=max_tree_depth,
         n_skill=grid_skill,
         max_failures=grid_failures,
         seed=seed,
@@ -121,8 +131,8 @@ def fit(
     steps.close()
     settings = (
         f"{chains} chains x ({warmup} warm-up + {draws} draws), seed {seed}, "
-        f"target_accept {target_accept}, type grid {grid_skill} skills x "
-        f"{grid_failures} failures, {interval:.0%} intervals"
+        f"target_accept {target_accept}, max tree depth {max_tree_depth}, type grid "
+        f"{grid_skill} skills x {grid_failures} failures, {interval:.0%} intervals"
     )
     write_report(
         out_dir,
