@@ -81,7 +81,14 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
     target_accept:
         NUTS target acceptance probability.
     dense_mass:
-        Adapt a dense mass matrix (the difficulty parameters are correlated a posteriori).
+        Mass-matrix structure: ``"globals"`` (default) adapts a dense block over the global
+        parameters and a diagonal over the per-level difficulties; ``True`` one dense matrix
+        over everything; ``False`` a diagonal. Why the block: a dense ``(L + 13)``-square
+        matrix cannot be estimated from a warm-up of a few hundred draws, and NUTS then runs
+        to its tree-depth cap; the globals are few and strongly correlated (e.g. learning rate
+        and persistence), while each level's difficulty is pinned by its own telemetry.
+        Measured on 168 simulated levels (1 chain, 300 warm-up + 200 draws): 255 leapfrog steps
+        per draw with the full dense matrix, 36 with the block, at a similar bulk ESS.
     max_tree_depth:
         NUTS tree depth cap.
     chain_method:
@@ -101,7 +108,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         n_skill: int = 12,
         max_failures: int = 30,
         target_accept: float = 0.85,
-        dense_mass: bool = True,
+        dense_mass: bool | str = "globals",
         max_tree_depth: int = 8,
         chain_method: str = "auto",
         seed: int = 0,
@@ -138,7 +145,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         self.model_kwargs_ = self._model_kwargs(self._standardise(raw))
         kernel = NUTS(
             population_model,
-            dense_mass=self.dense_mass,
+            dense_mass=_mass_structure(self.dense_mass),
             target_accept_prob=self.target_accept,
             max_tree_depth=self.max_tree_depth,
             # Prior medians (eps = 0) start every chain in the bulk; NumPyro's default, uniform
@@ -226,6 +233,17 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
             "max_rhat": float(np.max(rhat)),
             "min_bulk_ess": float(np.min(ess)),
         }
+
+
+def _mass_structure(dense_mass: bool | str) -> bool | list[tuple[str, ...]]:
+    """NumPyro's ``dense_mass`` for the predictor's setting (see the class docstring)."""
+    from ..population.bayes_model import GLOBAL_SITES
+
+    if dense_mass == "globals":
+        return [tuple(GLOBAL_SITES)]
+    if isinstance(dense_mass, bool):
+        return dense_mass
+    raise SbiChurnError(f"dense_mass must be True, False or 'globals'; got {dense_mass!r}")
 
 
 def _to_host(arrays: dict) -> dict[str, np.ndarray]:
