@@ -9,7 +9,8 @@ side:
 
 * ``pass_mse``, ``churn_mse``: mean squared error of the point prediction (posterior mean);
 * ``pass_coverage``, ``churn_coverage``: share of held-back levels whose rate lies inside the
-  central ``interval`` credible interval (Bayesian model only).
+  central ``interval`` credible interval (Bayesian model only);
+* ``fit_s``: wall-clock seconds of the predictor's fit and prediction.
 
 With a binomial standard error, ``n`` held-back levels estimate a coverage of 0.9 to within
 about ``sqrt(0.9 * 0.1 / n)`` (0.05 for 34 levels).
@@ -17,6 +18,7 @@ about ``sqrt(0.9 * 0.1 / n)`` (0.05 for 34 levels).
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -117,12 +119,16 @@ def forecast_new_levels(
     if compare is None:
         compare = {"baseline": BaselinePredictor(), "extended": ExtendedPredictor()}
 
+    start = time.perf_counter()
     bayesian.fit(features, fit_human)
     predicted = bayesian.predict(features, interval=interval)
     scores = [_score("bayesian", predicted, held_back, interval)]
+    scores[-1]["fit_s"] = time.perf_counter() - start
     for name, predictor in compare.items():
+        start = time.perf_counter()
         predictor.fit(features, fit_human)
         scores.append(_score(name, predictor.predict(features), held_back, interval))
+        scores[-1]["fit_s"] = time.perf_counter() - start
 
     table = predicted.copy()
     for rate in RATES:

@@ -97,6 +97,7 @@ def test_scores_are_computed_on_the_held_back_levels_only(job):
     )
     assert scores.loc["bayesian", "churn_coverage"] == pytest.approx(inside.mean())
     assert np.isnan(scores.loc["baseline", "churn_coverage"])
+    assert (scores["fit_s"] > 0).all()  # each predictor's fit time is reported
 
 
 def test_a_cut_outside_the_telemetry_is_a_clear_error():

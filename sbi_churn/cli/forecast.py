@@ -53,7 +53,7 @@ from ._options import nuts_options
     show_default=True,
     help="Credible-interval probability.",
 )
-@nuts_options(warmup=500, draws=500)
+@nuts_options(warmup=250, draws=250)
 @click.option(
     "--compare",
     default="baseline,extended",
@@ -224,15 +224,16 @@ def _comparison_predictors(names: str) -> dict:
 def _scores_markdown(scores, interval: float) -> str:
     head = (
         f"| predictor | pass MSE | churn MSE | pass {interval:.0%} coverage | "
-        f"churn {interval:.0%} coverage |"
+        f"churn {interval:.0%} coverage | fit (s) |"
     )
-    lines = [head, "|---|---|---|---|---|"]
+    lines = [head, "|---|---|---|---|---|---|"]
     for name, row in scores.iterrows():
         cover = [
             "—" if row[c] != row[c] else f"{row[c]:.0%}"
             for c in ("pass_coverage", "churn_coverage")
         ]
         lines.append(
-            f"| {name} | {row['pass_mse']:.5f} | {row['churn_mse']:.7f} | {cover[0]} | {cover[1]} |"
+            f"| {name} | {row['pass_mse']:.5f} | {row['churn_mse']:.7f} | {cover[0]} | {cover[1]} "
+            f"| {row['fit_s']:.0f} |"
         )
     return "\n".join(lines)
