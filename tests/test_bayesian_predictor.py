@@ -116,7 +116,7 @@ def test_difficulty_is_the_regression_plus_its_scaled_residual_at_every_level(fi
         + s["difficulty_sd"][:, None] * s["difficulty_eps"]
     )
     np.testing.assert_allclose(rebuilt, s["difficulty"], rtol=1e-4, atol=1e-4)
-    assert {"difficulty_level", "difficulty_free"} <= set(s)
+    assert {"difficulty_scaled", "difficulty_free"} <= set(s)
     assert s["difficulty_free"].shape[1] == len(HELD_OUT)
 
 
@@ -183,8 +183,9 @@ def test_log_likelihood_from_stored_rates_equals_numpyro_rerunning_the_model(fit
         population_model, few, batch_ndims=2, **model.model_kwargs_
     )
     ours = model.log_likelihood()
+    # float32: the Beta-binomial's log-gamma terms of ~10^5 players cancel to ~1e-3 absolute.
     for site, values in expected.items():
-        np.testing.assert_allclose(ours[site][:, :5], np.asarray(values), rtol=1e-5, atol=1e-4)
+        np.testing.assert_allclose(ours[site][:, :5], np.asarray(values), rtol=1e-4, atol=5e-3)
 
 
 def test_predict_before_fit_raises_not_fitted():

@@ -18,18 +18,28 @@ them) and telemetry on a subset ``O`` of the levels::
 
     (pass_l, churn_l) = level_rates(d, population)     the exact mean field (typegrid.py)
 
-How NUTS sees the difficulties (the same model either way): a level with telemetry is sampled
-*centred*, as its marginal difficulty ``delta_l = a + x_l . beta + sd_d eps_l ~ Normal(a + x_l .
-beta, sd_d)`` (site ``difficulty_level``); a level without is sampled *non-centred*, as
-``eps_l ~ Normal(0, 1)`` (site ``difficulty_free``); ``difficulty_eps`` is recorded for every
-level. Telemetry of ~10^3-10^5 players pins ``delta_l`` to about 0.1-0.2 whatever ``a``,
-``beta`` and ``sd_d`` are, so centred levels are nearly independent of the hyperparameters a
-posteriori, while their ``eps_l = (delta_l - a - x_l . beta) / sd_d`` would be tied to all of
-them, with a curvature that changes with ``sd_d`` (a funnel no constant mass matrix fits). A level
-without telemetry is the opposite case: its ``eps_l`` is exactly its prior. Measured on 30
-simulated levels (1 chain, 400 warm-up + 300 draws, dense mass): the smallest bulk ESS of a
-global parameter went from 21 (all non-centred, one divergence) to 86 (centred where observed,
-none), at the same ~30 leapfrog steps per draw.
+How NUTS sees the difficulties (the same model whichever way). A level without telemetry is
+sampled *non-centred*, as ``eps_l ~ Normal(0, 1)`` (site ``difficulty_free``): its posterior is
+its prior. A level with telemetry is sampled as a *data-scaled residual*: its residual
+``r_l = delta_l - a - x_l . beta ~ Normal(0, sd_d)`` (``delta_l`` its marginal difficulty) is
+written ``r_l = s_l u_l`` with ``u_l ~ Normal(0, sd_d / s_l)`` (site ``difficulty_scaled``) and
+
+    s_l = (1 / sd_d^2 + kappa_p p_l (1 - p_l))^(-1/2),
+
+the posterior sd of ``r_l`` under a Gaussian approximation of the pass-rate likelihood
+(``p_l`` the observed pass rate, clipped to [0.02, 0.98]; 0.5 when there is none).
+``difficulty_eps = r_l / sd_d`` is recorded for every level. Two reasons:
+
+* the *residual*, not ``delta_l``: a shift of every difficulty together, which a change of
+  ``skill_sd`` or of persistence demands (survivors get more skilled), is then a move of ``a``
+  alone, one coordinate of the dense block of the mass matrix over the global parameters;
+* *scaled* by ``s_l``: the width of ``u_l`` a posteriori no longer moves with ``kappa_p`` and
+  ``sd_d`` (otherwise a funnel between the pass precision and every level's residual).
+
+Measured on 168 levels simulated from the model (1 chain, 500 warm-up + 500 draws, mass dense
+over the globals): bulk ESS of ``difficulty_intercept``, ``skill_sd``, ``persistence_median``,
+``learning_rate`` and ``pass_precision`` went from 22, 26, 42, 54, 12 (``delta_l`` sampled
+centred, 6 divergences) to 107, 100, 176, 159, 16 (none), at the same ~50 leapfrog steps per draw.
 
     pass_precision  kappa_p ~ LogNormal(log 100, 1.5)
     churn_precision kappa_c ~ LogNormal(log 300, 1.5)
@@ -185,10 +195,10 @@ def population_model(
     grid:
         The type grid of the mean field.
     centred:
-        Sample the observed levels' marginal difficulty ``a + x_l . beta + sd_d eps_l``
-        directly (site ``difficulty_level``) rather than ``eps_l``; unobserved levels are
-        always non-centred (site ``difficulty_free``). ``difficulty_eps`` is recorded for every
-        level either way. The two parameterisations are the same model.
+        Sample the observed levels as data-scaled residuals (site ``difficulty_scaled``, see
+        the module docstring) rather than non-centred ``eps_l``; unobserved levels are always
+        non-centred (site ``difficulty_free``). ``difficulty_eps`` is recorded for every level
+        either way. The two parameterisations are the same model.
     """
     features = jnp.asarray(features)
     n_levels, n_features = features.shape
@@ -198,17 +208,27 @@ def population_model(
     intercept = numpyro.sample("difficulty_intercept", dist.Normal(0.0, 2.0))
     coef = numpyro.sample("difficulty_coef", dist.Normal(0.0, 1.0).expand([n_features]).to_event(1))
     sd_d = numpyro.sample("difficulty_sd", dist.HalfNormal(1.0))
+    # Sampled before the difficulties: it sets the observed levels' residual scale s_l.
+    kappa_p = numpyro.sample("pass_precision", dist.LogNormal(np.log(100.0), 1.5))
     mean_d = intercept + features @ coef
     observed = np.zeros(n_levels, dtype=bool)
     observed[np.asarray(observed_levels)] = centred
-    # Centred where telemetry pins the level down (its difficulty is then nearly independent
-    # of a, beta and sd_d a posteriori), non-centred where it does not (eps is its prior).
+    # Data-scaled residuals where telemetry pins the level down, non-centred where it does not
+    # (the module docstring says why).
     parts, order = [], []
     if observed.any():
         idx = np.flatnonzero(observed)
+        p_hat = np.full(n_levels, 0.5)
+        if pass_rate is not None:
+            p_hat[np.asarray(observed_levels)] = np.clip(
+                np.asarray(pass_rate, dtype=float), 0.02, 0.98
+            )
+        info = jnp.asarray(p_hat[idx] * (1.0 - p_hat[idx]), dtype=mean_d.dtype)
+        s_l = 1.0 / jnp.sqrt(1.0 / sd_d**2 + kappa_p * info)
         with numpyro.plate("centred_level", idx.size):
-            level_d = numpyro.sample("difficulty_level", dist.Normal(_take(mean_d, idx), sd_d))
-        parts.append((level_d, (level_d - _take(mean_d, idx)) / sd_d))
+            scaled = numpyro.sample("difficulty_scaled", dist.Normal(0.0, sd_d / s_l))
+        resid = s_l * scaled
+        parts.append((_take(mean_d, idx) + resid, resid / sd_d))
         order.append(idx)
     if not observed.all():
         idx = np.flatnonzero(~observed)
@@ -243,7 +263,6 @@ def population_model(
     pass_mean = numpyro.deterministic("pass_rate_latent", rates["pass_rate"])
     churn_mean = numpyro.deterministic("churn_rate_latent", rates["churn_rate"])
 
-    kappa_p = numpyro.sample("pass_precision", dist.LogNormal(np.log(100.0), 1.5))
     kappa_c = numpyro.sample("churn_precision", dist.LogNormal(np.log(300.0), 1.5))
     n = None if players is None else jnp.asarray(players)
     pass_dist, churn_dist = observation_distributions(
