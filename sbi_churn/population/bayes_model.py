@@ -67,7 +67,7 @@ Why these priors:
 * ``difficulty_coef``: features are standardised, so one unit of a coefficient is one standard
   deviation of the feature; Normal(0, 1) allows strong effects and shrinks useless features.
 * ``difficulty_sd``: HalfNormal(1): what features cannot explain is at most of the order of the
-  whole difficulty spread. (Centred where observed, non-centred where not: see above.)
+  whole difficulty spread. (Data-scaled residuals where observed, non-centred where not: see above.)
 * ``skill_sd``: LogNormal(0, 0.5): players differ by about as much as one attempt's noise,
   within a factor of 3 either way.
 * ``learning_rate``: LogNormal(log 0.1, 1): skill gained per failed attempt is small (0.01-0.7
