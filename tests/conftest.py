@@ -6,6 +6,16 @@ import os
 
 import pytest
 
+try:
+    from hypothesis import settings as _hypothesis_settings
+except ImportError:  # the statistics-only stack may lack hypothesis
+    _hypothesis_settings = None
+
+if _hypothesis_settings is not None:
+    # Property tests draw the same examples on every run: CI fails for a change, not a draw.
+    _hypothesis_settings.register_profile("sbi_churn", derandomize=True)
+    _hypothesis_settings.load_profile("sbi_churn")
+
 #: XLA's cheapest compilation: the model compiles faster and runs slower, which a fit of a
 #: few dozen draws does not notice.
 FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"

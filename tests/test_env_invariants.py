@@ -21,7 +21,14 @@ def counts(game):
     return {k: int((game.kind == k).sum()) for k in range(6)}
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# derandomize: the same examples on every run, so CI fails for a change and not for a draw
+# (a random draw found the known crate bug below on one CI run and missed it on another).
+@settings(
+    max_examples=12,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
 @given(
     level_index=st.sampled_from(LEVELS),
     seed=st.integers(0, 2**32),
@@ -59,3 +66,19 @@ def test_random_taps_keep_the_invariants(level_index, seed, taps, budget, fideli
         assert (game.pos[:, 0] >= 0).all() and (game.pos[:, 0] <= game.width).all()
         assert (game.pos[:, 1] > 0).all()
     assert game.goals_cleared <= game.goals_required
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known bug, open: a booster's blast removes a crate it hits even when the crate has "
+    "hit points left, without counting it as broken (env/game.py step: removed = hit). Fixing "
+    "it changes full-fidelity outcomes, so the bundled benchmark must be regenerated with it.",
+)
+def test_a_blast_removes_only_the_crates_it_breaks():
+    game = BlastGame(ladder(30)[-1], seed=0, move_budget=6, fidelity="full")
+    for tap in [0, 544, 0, 0, 0]:
+        game.step(tap)
+    before = counts(game)
+    _, _, info = game.step(416)  # a rocket fires through a crate with hit points left
+    assert info["boosters_fired"] == 1
+    assert counts(game)[fx.CRATE] == before[fx.CRATE] - info["crates_broken"]
