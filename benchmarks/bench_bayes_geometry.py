@@ -43,7 +43,7 @@ def centred_model(features, observed_levels=None, pass_rate=None, churn_rate=Non
     """The package's model with every level's marginal difficulty sampled centred."""
     import jax.numpy as jnp
 
-    from sbi_churn.population.typegrid import PopulationParams, level_rates
+    from sbi_churn.population.typegrid import level_rates
 
     features = jnp.asarray(features)
     n_levels, n_features = features.shape
@@ -54,17 +54,7 @@ def centred_model(features, observed_levels=None, pass_rate=None, churn_rate=Non
         delta = numpyro.sample("difficulty_level", dist.Normal(a + features @ coef, sd_d))
     skill_sd = numpyro.sample("skill_sd", dist.LogNormal(0.0, 0.5))
     scale = bayes_model.skill_scale(skill_sd)
-    learning = numpyro.sample("learning_rate", dist.LogNormal(np.log(0.1), 1.0))
-    population = PopulationParams(
-        skill_sd=skill_sd,
-        learning_rate=scale * learning,
-        persistence_median=numpyro.sample("persistence_median", dist.LogNormal(np.log(5.0), 1.0)),
-        persistence_sd=numpyro.sample("persistence_sd", dist.LogNormal(np.log(0.8), 0.5)),
-        boredom_mean=numpyro.sample("boredom_mean", dist.Beta(1.0, 30.0)),
-        boredom_concentration=numpyro.sample(
-            "boredom_concentration", dist.LogNormal(np.log(20.0), 1.5)
-        ),
-    )
+    population = bayes_model.sample_population(skill_sd)
     rates = level_rates(scale * delta, population)
     kappa_p = numpyro.sample("pass_precision", dist.LogNormal(np.log(100.0), 1.5))
     kappa_c = numpyro.sample("churn_precision", dist.LogNormal(np.log(300.0), 1.5))

@@ -102,6 +102,7 @@ __all__ = [
     "population_model",
     "population_params",
     "predictive_precision",
+    "sample_population",
     "simulate_dataset",
     "skill_scale",
 ]
@@ -247,18 +248,7 @@ def population_model(
     # fixed while skill_sd moves, which removes the banana between skill_sd and difficulty.
     scale = skill_scale(skill_sd)
     difficulty = numpyro.deterministic("difficulty", scale * marginal)
-    learning = numpyro.sample("learning_rate", dist.LogNormal(np.log(0.1), 1.0))
-
-    population = PopulationParams(
-        skill_sd=skill_sd,
-        learning_rate=scale * learning,
-        persistence_median=numpyro.sample("persistence_median", dist.LogNormal(np.log(5.0), 1.0)),
-        persistence_sd=numpyro.sample("persistence_sd", dist.LogNormal(np.log(0.8), 0.5)),
-        boredom_mean=numpyro.sample("boredom_mean", dist.Beta(1.0, 30.0)),
-        boredom_concentration=numpyro.sample(
-            "boredom_concentration", dist.LogNormal(np.log(20.0), 1.5)
-        ),
-    )
+    population = sample_population(skill_sd)
     rates = level_rates(difficulty, population, grid)
     pass_mean = numpyro.deterministic("pass_rate_latent", rates["pass_rate"])
     churn_mean = numpyro.deterministic("churn_rate_latent", rates["churn_rate"])
@@ -271,6 +261,25 @@ def population_model(
     with numpyro.plate("observed_level", len(observed_levels)):
         numpyro.sample("pass_rate_obs", pass_dist, obs=pass_rate)
         numpyro.sample("churn_rate_obs", churn_dist, obs=churn_observation(churn_rate, n))
+
+
+def sample_population(skill_sd) -> PopulationParams:
+    """Sample the population parameters after ``skill_sd`` (priors in the module docstring).
+
+    ``learning_rate`` is sampled in marginal units and scaled by ``skill_scale(skill_sd)`` for
+    the mean field, like the difficulty.
+    """
+    learning = numpyro.sample("learning_rate", dist.LogNormal(np.log(0.1), 1.0))
+    return PopulationParams(
+        skill_sd=skill_sd,
+        learning_rate=skill_scale(skill_sd) * learning,
+        persistence_median=numpyro.sample("persistence_median", dist.LogNormal(np.log(5.0), 1.0)),
+        persistence_sd=numpyro.sample("persistence_sd", dist.LogNormal(np.log(0.8), 0.5)),
+        boredom_mean=numpyro.sample("boredom_mean", dist.Beta(1.0, 30.0)),
+        boredom_concentration=numpyro.sample(
+            "boredom_concentration", dist.LogNormal(np.log(20.0), 1.5)
+        ),
+    )
 
 
 def observation_distributions(pass_mean, churn_mean, pass_precision, churn_precision, players):
