@@ -5,7 +5,8 @@ The model is :func:`~sbi_churn.population.bayes_model.population_model`.
 Fitted state (scikit-learn style, trailing underscore):
 
 ``mcmc_``
-    the :class:`numpyro.infer.MCMC` object (its samples grouped by chain feed ArviZ);
+    the :class:`numpyro.infer.MCMC` object (settings such as ``num_chains``; the draws are read
+    from ``draws_``);
 ``draws_``, ``sample_stats_``
     posterior draws and sampler statistics (``diverging``, ``num_steps``, ``energy``) as numpy
     arrays ``(n_chains, n_draws, ...)``, copied off the devices once after sampling (JAX
