@@ -418,7 +418,8 @@ class BlastGame:
             hit, fired = fx.blast(pos, kind, color, self.aux, self._pairs, t)
             popped = hit & ((kind == fx.BUBBLE) | (kind == fx.BALLOON))
             crate_hit = hit & (kind == fx.CRATE)
-            removed = hit  # bubbles, balloons and the fired boosters
+            # Bubbles, balloons and the fired boosters; a crate goes only when broken below.
+            removed = hit & (kind != fx.CRATE)
         hp = self.hp
         hp[crate_hit] -= 1
         broken = crate_hit & (hp <= 0)

@@ -165,9 +165,10 @@ def test_numpy_policy_head_gives_torchs_logits(obs_mode):
 
 #: Decisions of the MCTS players on the blast game, recorded at c90ab15 (the planning fidelity
 #: and search the benchmark's MCTS runs use): a speed change must leave them unchanged.
+#: Both re-recorded with the crate fix (a blast removes only the crates it breaks).
 GOLDEN_DECISIONS = {
-    "mcts-vanilla": "2ccccf539014d4bce94ad81caeb9081aa84bbeefe9a3338fe4c5c662305c62d2",
-    "mcts-drl-myopic": "a5b6d05e2e6cebdd0c925202d92c8c6d13032efba7609a6df66811fe0b246f7e",
+    "mcts-vanilla": "d3160188485b61c69f0850e69cedd16d9fd70cdb68e06ca582d7c6cd59e03e86",
+    "mcts-drl-myopic": "64b2442a64d282ad73a2dbb6672be2c5fa2f86e420d0493b06e985107a73afad",
 }
 
 

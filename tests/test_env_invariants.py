@@ -68,12 +68,6 @@ def test_random_taps_keep_the_invariants(level_index, seed, taps, budget, fideli
     assert game.goals_cleared <= game.goals_required
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known bug, open: a booster's blast removes a crate it hits even when the crate has "
-    "hit points left, without counting it as broken (env/game.py step: removed = hit). Fixing "
-    "it changes full-fidelity outcomes, so the bundled benchmark must be regenerated with it.",
-)
 def test_a_blast_removes_only_the_crates_it_breaks():
     game = BlastGame(ladder(30)[-1], seed=0, move_budget=6, fidelity="full")
     for tap in [0, 544, 0, 0, 0]:
