@@ -126,6 +126,68 @@ def test_batched_simulation_equals_separate_runs():
     ]
     for batched, p in zip(simulator.run_many(d, params), params, strict=True):
         single = simulator.run(d, p)
-        np.testing.assert_array_equal(batched.players, single.players)
-        np.testing.assert_allclose(batched.pass_rate, single.pass_rate, rtol=1e-12)
-        np.testing.assert_allclose(batched.churn_rate, single.churn_rate, rtol=1e-12)
+        for field in ("players", "pass_rate", "churn_rate", "pass_rate_se", "churn_rate_se"):
+            # Bit for bit: a candidate's loss must not depend on which batch it was in.
+            np.testing.assert_array_equal(getattr(batched, field), getattr(single, field))
+
+
+def plain_simulation(simulator: PopulationSimulator, d: np.ndarray, p: PopulationParams):
+    """The model written as a loop over players and attempts, on the simulator's dice.
+
+    Attempt ``k`` of a level passes when ``noise_k - g (k - k_b) > gap_b`` in float32, where
+    ``k_b`` starts ``k``'s block of draws and ``gap_b`` is the noise needed to pass at that
+    block's start, lowered by ``g`` per failure before it (rounded to float32 per block).
+    """
+    skill, allowed, boredom = (a[:, 0] for a in simulator._traits([p]))
+    g = np.float32(p.learning_rate)
+    alive = np.ones(simulator.n_players, dtype=bool)
+    pass_rate, churn_rate = [], []
+    for level in range(len(d)):
+        first = simulator._first_block(level)
+        threshold = np.float32(p.difficulty_scale * d[level])
+        rates, churned = [], 0
+        for i in np.flatnonzero(alive):
+            gap, start, block, passed, k = np.float32(threshold - skill[i]), 0, 0, False, 0
+            while k < allowed[i]:
+                if k == start + simulator.block_size(block):
+                    gap = np.float32(np.float64(gap) - np.float64(g) * (k - start))
+                    start, block = k, block + 1
+                if k < simulator.first_block:
+                    noise = first[k, i]
+                else:
+                    noise = simulator._later_noise(level, np.array([i]), k, 1)[0, 0]
+                if noise - g * np.float32(k - start) > gap:
+                    passed = True
+                    break
+                k += 1
+            rates.append(1.0 / (k + 1) if passed else 0.0)
+            if not passed or simulator._boredom_draw(level)[i] < boredom[i]:
+                churned += 1
+                alive[i] = False
+        total = 0.0
+        for rate in rates:  # in player order
+            total += rate
+        pass_rate.append(total / len(rates))
+        churn_rate.append(churned / len(rates))
+    return np.array(pass_rate), np.array(churn_rate)
+
+
+def test_vectorised_simulation_equals_the_model_played_player_by_player():
+    # Hard levels and persistent players, so that attempts reach the hashed blocks (>= 8).
+    d = np.array([0.5, 2.5, -1.0, 3.0, 1.5, 0.0])
+    params = PopulationParams(persistence_mean=40.0, learning_rate=0.02, boredom_mean=0.05)
+    simulator = PopulationSimulator(len(d), 300, seed=11)
+    result = simulator.run(d, params)
+    pass_rate, churn_rate = plain_simulation(simulator, d, params)
+    np.testing.assert_array_equal(result.pass_rate, pass_rate)
+    np.testing.assert_array_equal(result.churn_rate, churn_rate)
+
+
+def test_fit_is_the_same_for_any_number_of_worker_processes():
+    _, _, features, human = simulated_sequence(10, 2000)
+    kwargs = dict(n_seeds=3, n_players_fit=300, max_evaluations=20, n_players_predict=1000)
+    alone = ExtendedPredictor(**kwargs, n_jobs=1).fit(features, human)
+    side_by_side = ExtendedPredictor(**kwargs, n_jobs=2).fit(features, human)
+    assert alone.fit_history_ == side_by_side.fit_history_
+    pd.testing.assert_frame_equal(alone.population_table(), side_by_side.population_table())
+    pd.testing.assert_frame_equal(alone.predict(features), side_by_side.predict(features))

@@ -170,12 +170,13 @@ class PopulationSimulator:
         self._skill_z = traits.standard_normal(n_players)
         self._persistence_u = traits.random(n_players)
         self._boredom_u = traits.random(n_players)
-        if max_attempts > 256 or n_players >= 2**32 or n_levels >= 2**24:  # the hash's fields
-            raise ValueError("the attempt-noise hash supports <= 256 attempts, < 2^32 players")
+        if max_attempts > 256 or n_players >= 2**24 or n_levels >= 2**24:  # the hash's fields
+            raise ValueError("the simulation supports <= 256 attempts and < 2^24 players")
         self._seed_hash = _splitmix64(np.array([seed], dtype=np.uint64))[0]
         # Lazily filled level -> noise of the first block; generated once and reused.
         self._cache: dict[int, np.ndarray] | None = {} if cache else None
         self._boredom_cache: dict[int, np.ndarray] | None = {} if cache else None
+        self._later_cache: dict[tuple[int, int], tuple] | None = {} if cache else None
         self._gamma_cache: tuple[float, np.ndarray] = (np.nan, np.empty(0))
 
     def block_size(self, block: int) -> int:
@@ -186,7 +187,7 @@ class PopulationSimulator:
         return self.first_block * 2 ** max(0, block - 1)
 
     def _first_block(self, level: int) -> np.ndarray:
-        """Noise of every player's first ``first_block`` attempts at a level, ``(n_players, K)``.
+        """Noise of every player's first ``first_block`` attempts at a level, ``(K, n_players)``.
 
         Nearly every player makes these attempts, so they are drawn for the whole cohort at
         once (fast, and cached).
@@ -194,7 +195,8 @@ class PopulationSimulator:
         if self._cache is not None and level in self._cache:
             return self._cache[level]
         rng = np.random.default_rng([self.seed, level + 1, 1])
-        noise = rng.standard_normal((self.n_players, self.first_block), np.float32)
+        # Drawn player by player, stored attempt by attempt: attempt 0 is read for everyone.
+        noise = rng.standard_normal((self.n_players, self.first_block), np.float32).T.copy()
         if self._cache is not None:
             self._cache[level] = noise
         return noise
@@ -214,6 +216,31 @@ class PopulationSimulator:
         z = _splitmix64(key ^ self._seed_hash)
         u = ((z >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
         return special.ndtri(u).astype(np.float32)
+
+    def _later_block(
+        self, level: int, first: int, size: int, players: np.ndarray, used: int
+    ) -> np.ndarray:
+        """The first ``used`` attempts of the block of ``size`` from ``first``, ``(n, used)``.
+
+        The noise is :meth:`_later_noise`'s; ``players`` may repeat (the same player in several
+        copies of the cohort) and each is hashed once. With ``cache`` the whole block is kept
+        for later runs (a ``(n_players, size)`` float32 array per level and block, filled for
+        the players who asked).
+        """
+        if self._later_cache is None:
+            unique, where = np.unique(players, return_inverse=True)
+            return self._later_noise(level, unique, first, used)[where]
+        entry = self._later_cache.get((level, first))
+        if entry is None:
+            entry = (np.zeros(self.n_players, bool), np.empty((self.n_players, size), np.float32))
+            self._later_cache[level, first] = entry
+        filled, noise = entry
+        missing = players[~filled[players]]
+        if missing.size:
+            missing = np.unique(missing)
+            noise[missing] = self._later_noise(level, missing, first, size)
+            filled[missing] = True
+        return noise[players, :used]
 
     def _standard_persistence(self, shape: float) -> np.ndarray:
         """Gamma(shape) / shape quantiles of the players' persistence uniforms (mean 1)."""
@@ -235,21 +262,25 @@ class PopulationSimulator:
         return self.run_many(difficulty, [params])[0]
 
     def _traits(self, params: list[PopulationParams]):
-        """Flattened traits of ``C`` copies of the cohort, one per parameter vector, ``(C*N,)``."""
-        skill, allowed, boredom = [], [], []
-        for p in params:
-            skill.append(p.skill_mean + p.skill_sd * self._skill_z)
+        """Traits of every player in ``C`` copies of the cohort, each ``(n_players, C)``.
+
+        Column ``c`` plays with ``params[c]``: skill ``skill_mean + skill_sd z`` (float32),
+        attempts allowed at one level ``1 + min(floor(m), max_attempts - 1)`` and boredom ``b``
+        (float32).
+        """
+        C, N = len(params), self.n_players
+        skill = np.empty((C, N), np.float32)
+        allowed = np.empty((C, N), np.int64)
+        boredom = np.empty((C, N), np.float32)
+        for c, p in enumerate(params):
+            skill[c] = p.skill_mean + p.skill_sd * self._skill_z
             # Attempts a player may make at one level before failing out: persistence + 1.
             persistence = p.persistence_mean * self._standard_persistence(p.persistence_shape)
-            allowed.append(1 + np.minimum(np.floor(persistence), self.max_attempts - 1))
+            allowed[c] = 1 + np.minimum(np.floor(persistence), self.max_attempts - 1)
             a = p.boredom_mean * p.boredom_concentration
             b = (1 - p.boredom_mean) * p.boredom_concentration
-            boredom.append(special.betaincinv(a, b, self._boredom_u))
-        return (
-            np.concatenate(skill).astype(np.float32),
-            np.concatenate(allowed).astype(np.int64),
-            np.concatenate(boredom).astype(np.float32),
-        )
+            boredom[c] = special.betaincinv(a, b, self._boredom_u)
+        return skill.T.copy(), allowed.T.copy(), boredom.T.copy()
 
     def run_many(
         self, difficulty: np.ndarray, params: list[PopulationParams]
@@ -257,78 +288,137 @@ class PopulationSimulator:
         """Simulate the cohort once per parameter vector, all in one vectorised pass.
 
         Copy ``c`` of the cohort plays with ``params[c]`` and the same dice as every other
-        copy, so the results equal separate :meth:`run` calls; batching the candidates of one
-        CMA-ES generation shares numpy's per-call overhead among them.
+        copy, so the results equal separate :meth:`run` calls, bit for bit.
+
+        The state is a ``(players, C)`` array of who is still playing. At each level the first
+        attempt is decided for every player in every copy at once (the dice broadcast over the
+        copies; masking out who left is cheaper than gathering who is left), and only those
+        still playing who failed it go on to :meth:`_retries`. Players who left every copy are
+        dropped from the arrays. The per-level sums add the players in order.
         """
         difficulty = np.asarray(difficulty, dtype=float)
         if difficulty.shape != (self.n_levels,):
             raise ValueError(f"difficulty has shape {difficulty.shape}, not ({self.n_levels},)")
-        C, N, n = len(params), self.n_players, self.n_levels
+        C, n = len(params), self.n_levels
         skill, allowed, boredom = self._traits(params)
         learning = np.array([p.learning_rate for p in params], dtype=np.float32)
         scale = np.array([p.difficulty_scale for p in params])
-        copy_of = np.repeat(np.arange(C), N)  # flat index -> parameter vector
-        player_of = np.tile(np.arange(N), C)  # flat index -> player (whose dice)
-        active = np.arange(C * N)
-        stats = {k: np.full((C, n), np.nan) for k in ("pass", "churn", "pass_se", "churn_se")}
-        players = np.zeros((C, n), dtype=np.int64)
+        # Noise needed to pass a level's first attempt: difficulty_scale * d_l - s.
+        threshold = (difficulty[:, None] * scale[None, :]).astype(np.float32)  # (n, C)
+        rows = np.arange(self.n_players)  # row -> player, for the players left in some copy
+        alive = np.ones((self.n_players, C), dtype=bool)  # still playing at this level
+        sums = np.zeros((n, 3, C))  # sum of 1 / attempts, of its square, number who churned
+        players = np.zeros((n, C), dtype=np.int64)
+        count = np.full(C, self.n_players)
         for level in range(n):
-            if active.size == 0:
+            if not count.any():
                 break
-            copy, who = copy_of[active], player_of[active]
-            count = np.bincount(copy, minlength=C)
-            players[:, level] = count
-            g = learning[copy]
-            # gap: how far the noise must exceed the player's current skill to pass.
-            gap = (scale[copy] * difficulty[level]).astype(np.float32) - skill[active]
-            left = allowed[active]  # attempts still allowed at this level (a copy)
-            attempts = np.zeros(active.size, dtype=np.int64)
-            passed = np.zeros(active.size, dtype=bool)
-            open_ = np.arange(active.size)
-            block, first = 0, 0
-            while open_.size:
-                K = self.block_size(block)
-                if block == 0:
-                    noise = self._first_block(level)[who[open_]]
-                else:
-                    noise = self._later_noise(level, who[open_], first, K)
-                first += K
-                steps = g[open_, None] * np.arange(K, dtype=np.float32)
-                success = noise - steps > gap[open_, None]
-                if left[open_].min() < K:  # some players fail out inside this block
-                    success &= np.arange(K) < left[open_, None]
-                first_success = np.argmax(success, axis=1)
-                any_success = success[np.arange(open_.size), first_success]
-                used = np.minimum(np.where(any_success, first_success + 1, K), left[open_])
-                attempts[open_] += used
-                left[open_] -= used
-                passed[open_[any_success]] = True
-                # Failures in this block raise the skill for the next block's attempts.
-                gap[open_] -= g[open_] * used
-                open_ = open_[~any_success & (left[open_] > 0)]
-                block += 1
-            bored = passed & (self._boredom_draw(level)[who] < boredom[active])
-            churned = ~passed | bored
-            rate = np.where(passed, 1.0 / np.maximum(attempts, 1), 0.0)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                mean_rate = np.bincount(copy, rate, C) / count
-                mean_churn = np.bincount(copy, churned, C) / count
-                var_rate = np.maximum(np.bincount(copy, rate * rate, C) / count - mean_rate**2, 0)
-                stats["pass"][:, level] = mean_rate
-                stats["churn"][:, level] = mean_churn
-                stats["pass_se"][:, level] = np.sqrt(var_rate / count)
-                stats["churn_se"][:, level] = np.sqrt(mean_churn * (1 - mean_churn) / count)
-            active = active[~churned]
+            players[level] = count
+            gap = threshold[level] - skill
+            # Attempt 0: its learning step g * 0 is 0, so the noise meets the gap alone.
+            passed = self._first_block(level)[0, rows, None] > gap
+            rate = (alive & passed).astype(float)  # 1 / attempts = 1 for a first-attempt pass
+            retry = np.flatnonzero(alive & ~passed)
+            if retry.size:
+                row, copy = np.divmod(retry, C)
+                ok, attempts = self._retries(
+                    level, rows[row], gap.ravel()[retry], learning[copy], allowed.ravel()[retry]
+                )
+                passed.ravel()[retry[ok]] = True
+                rate.ravel()[retry[ok]] = 1.0 / attempts[ok]
+            churned = alive & (~passed | (self._boredom_draw(level)[rows, None] < boredom))
+            sums[level, 0] = _sum_over_players(rate)
+            sums[level, 1] = _sum_over_players(rate * rate)
+            sums[level, 2] = _count_over_players(churned)
+            count -= sums[level, 2].astype(np.int64)
+            alive &= ~churned
+            if level % 4 == 3:  # drop the players gone from every copy (copying costs a pass)
+                keep = alive.any(axis=1)
+                if keep.sum() < 0.8 * len(rows):
+                    rows, skill, allowed, boredom, alive = (
+                        a[keep] for a in (rows, skill, allowed, boredom, alive)
+                    )
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean_rate = sums[:, 0] / players
+            mean_churn = sums[:, 2] / players
+            var_rate = np.maximum(sums[:, 1] / players - mean_rate**2, 0)
+            pass_se = np.sqrt(var_rate / players)
+            churn_se = np.sqrt(mean_churn * (1 - mean_churn) / players)
         return [
             SimulationResult(
-                pass_rate=stats["pass"][c],
-                churn_rate=stats["churn"][c],
-                players=players[c],
-                pass_rate_se=stats["pass_se"][c],
-                churn_rate_se=stats["churn_se"][c],
+                pass_rate=mean_rate[:, c],
+                churn_rate=mean_churn[:, c],
+                players=players[:, c],
+                pass_rate_se=pass_se[:, c],
+                churn_rate_se=churn_se[:, c],
             )
             for c in range(C)
         ]
+
+    def _retries(
+        self, level: int, who: np.ndarray, gap: np.ndarray, g: np.ndarray, allowed: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Attempts 1, 2, ... at a level of players who failed attempt 0, all ``(n,)``.
+
+        ``who`` are the players (whose dice), ``gap`` the noise they need to pass before any
+        failure, ``g`` their learning rate and ``allowed`` their attempts allowed. Attempt
+        ``k`` of the block starting at attempt ``k_b`` passes when
+        ``noise_k - g (k - k_b) > gap_b``, with ``gap_0 = gap`` and
+        ``gap_b = gap_{b-1} - g * size_{b-1}`` rounded to float32 at each block's start.
+        Returns whether each passed and its attempts (the passing attempt's number, or
+        ``allowed`` for a player who failed out).
+        """
+        K = min(self.first_block, int(allowed.max()))
+        noise = self._first_block(level)
+        first_pass = np.full(who.size, K)  # attempt index of the first pass in block 0 (K: none)
+        for k in range(K - 1, 0, -1):
+            ok = noise[k, who] - g * np.float32(k) > gap
+            if k >= allowed.min():
+                ok &= k < allowed
+            first_pass[ok] = k
+        passed = first_pass < K
+        attempts = np.where(passed, first_pass + 1, np.minimum(K, allowed))
+        # Later blocks, for those who failed the first block with attempts left (few).
+        idx = np.flatnonzero(~passed & (allowed > K))
+        who, g, left = who[idx], g[idx], allowed[idx] - K
+        gap = (gap[idx] - g.astype(float) * K).astype(np.float32)
+        block, first = 1, K
+        while idx.size:
+            size = min(self.block_size(block), self.max_attempts - first)
+            K = min(size, int(left.max()))  # attempts no one may make are not drawn
+            noise = self._later_block(level, first, size, who, K)
+            success = noise - g[:, None] * np.arange(K, dtype=np.float32) > gap[:, None]
+            if left.min() < K:  # some players fail out inside this block
+                success &= np.arange(K) < left[:, None]
+            first_success = np.argmax(success, axis=1)
+            any_success = success[np.arange(idx.size), first_success]
+            used = np.minimum(np.where(any_success, first_success + 1, K), left)
+            attempts[idx] += used
+            passed[idx[any_success]] = True
+            left = left - used
+            go_on = ~any_success & (left > 0)
+            # Failures in this block raise the skill for the next block's attempts.
+            gap = (gap - g * used)[go_on].astype(np.float32)
+            idx, who, g, left = idx[go_on], who[go_on], g[go_on], left[go_on]
+            first += K
+            block += 1
+        return passed, attempts
+
+
+def _count_over_players(x: np.ndarray) -> np.ndarray:
+    """Column counts ``(C,)`` of a boolean ``(players, C)`` array, as floats (exact < 2^24)."""
+    return np.ones(len(x), np.float32) @ x.astype(np.float32)
+
+
+def _sum_over_players(x: np.ndarray) -> np.ndarray:
+    """Column sums ``(C,)`` of ``(players, C)``, adding the players in order.
+
+    numpy adds the rows of a 2-D array one after the other, but a single column pairwise; the
+    order is kept the same for every ``C`` so that a copy's rates do not depend on its batch.
+    """
+    if x.shape[1] > 1:
+        return x.sum(axis=0)
+    return np.cumsum(x[:, 0])[-1:]
 
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
