@@ -28,14 +28,17 @@ Roohi et al. (2020), as summarised in Section 3.3 of the 2021 paper:
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import warnings
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
 from ..population.paper_simulation import PopulationParams, PopulationSimulator
 from .base import RatePredictor
-from .baseline import BaselinePredictor
 
 __all__ = ["SEARCH_BOUNDS", "ExtendedPredictor"]
 
@@ -76,6 +79,12 @@ class ExtendedPredictor(RatePredictor):
         Weight ``w`` of the churn term of the loss.
     baseline_alpha:
         Ridge penalty of the baseline regression (0: the paper's least squares).
+    n_jobs:
+        Worker processes fitting the seeds side by side, in scikit-learn's convention: ``1``
+        (or ``None``) fits them one after another in this process, ``-1`` (the default) uses
+        one process per CPU this process may run on, ``-2`` all but one, and so on; never
+        more than ``n_seeds``. The fit does not depend on it: seed ``k`` is
+        ``random_state + k`` whichever process fits it.
 
     Attributes
     ----------
@@ -101,6 +110,7 @@ class ExtendedPredictor(RatePredictor):
         population: PopulationParams | None = None,
         churn_weight: float = 1.0,
         baseline_alpha: float = 0.0,
+        n_jobs: int | None = -1,
     ) -> None:
         self.n_seeds = n_seeds
         self.random_state = random_state
@@ -112,6 +122,7 @@ class ExtendedPredictor(RatePredictor):
         self.population = population
         self.churn_weight = churn_weight
         self.baseline_alpha = baseline_alpha
+        self.n_jobs = n_jobs
 
     # ----------------------------------------------------------------------------------------
     def difficulty(self, features: pd.DataFrame) -> np.ndarray:
@@ -120,6 +131,9 @@ class ExtendedPredictor(RatePredictor):
         return -(p_hat - self.difficulty_center_) / self.difficulty_spread_
 
     def _fit(self, features: pd.DataFrame, human: pd.DataFrame) -> None:
+        # Imported here: the optimiser's worker processes import this module, not scikit-learn.
+        from .baseline import BaselinePredictor
+
         self.baseline_ = BaselinePredictor(alpha=self.baseline_alpha, clip=False).fit(
             features.reset_index(), human.reset_index()
         )
@@ -132,61 +146,46 @@ class ExtendedPredictor(RatePredictor):
             self.population_params_ = [self.population] * self.n_seeds
             self.fit_history_ = []
             return
-        observed = features.index.get_indexer(human.index)
+        initial = self.initial or PopulationParams()
+        lower, upper = SEARCH_BOUNDS
         target_pass = human["pass_rate"].to_numpy()
         target_churn = human["churn_rate"].to_numpy()
-        # Variance scaling; the floor keeps a constant target (e.g. one level) from dividing by 0.
-        var_pass = max(float(np.var(target_pass)), 1e-6)
-        var_churn = max(float(np.var(target_churn)), 1e-8)
-        initial = self.initial or PopulationParams()
-        import cma  # a core dependency, imported here to keep `import sbi_churn` light
-
-        def losses(simulator: PopulationSimulator, candidates) -> list[float]:
-            params = [
-                PopulationParams.from_vector(
-                    np.asarray(x), initial.boredom_concentration, initial.persistence_shape
-                )
-                for x in candidates
-            ]
-            out = []
-            # One vectorised simulation for the whole CMA-ES generation (same dice for all).
-            for result in simulator.run_many(difficulty, params):
-                # A level nobody reaches has no rates: count it as the worst (pass 0, churn 1).
-                pass_hat = np.nan_to_num(result.pass_rate[observed], nan=0.0)
-                churn_hat = np.nan_to_num(result.churn_rate[observed], nan=1.0)
-                out.append(
-                    float(
-                        np.mean((pass_hat - target_pass) ** 2) / var_pass
-                        + self.churn_weight * np.mean((churn_hat - target_churn) ** 2) / var_churn
-                    )
-                )
-            return out
-
-        lower, upper = SEARCH_BOUNDS
-        x0 = np.clip(initial.to_vector(), lower + 1e-9, upper - 1e-9)
-        self.population_params_, self.fit_history_ = [], []
-        for k in range(self.n_seeds):
-            seed = self.random_state + k
-            simulator = PopulationSimulator(len(features), self.n_players_fit, seed=seed)
-            options = {
-                "seed": seed + 1,  # cma treats seed 0 as "from the clock"
-                "maxfevals": self.max_evaluations,
-                "bounds": [list(lower), list(upper)],
-                "verbose": -9,
-            }
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # cma's notes on bounds and numpy seeding
-                es = cma.CMAEvolutionStrategy(x0, self.sigma0, options)
-                while not es.stop():
-                    candidates = es.ask()
-                    es.tell(candidates, losses(simulator, candidates))
-            best = PopulationParams.from_vector(
-                es.result.xbest, initial.boredom_concentration, initial.persistence_shape
+        problem = _SeedFit(
+            difficulty=difficulty,
+            observed=features.index.get_indexer(human.index),
+            target_pass=target_pass,
+            target_churn=target_churn,
+            # Variance scaling; the floor keeps a constant target (e.g. one level) from
+            # dividing by 0.
+            var_pass=max(float(np.var(target_pass)), 1e-6),
+            var_churn=max(float(np.var(target_churn)), 1e-8),
+            churn_weight=self.churn_weight,
+            initial=initial,
+            x0=np.clip(initial.to_vector(), lower + 1e-9, upper - 1e-9),
+            sigma0=self.sigma0,
+            max_evaluations=self.max_evaluations,
+            n_players=self.n_players_fit,
+        )
+        seeds = [self.random_state + k for k in range(self.n_seeds)]
+        workers = _n_workers(self.n_jobs, len(seeds))
+        if workers == 1:
+            fits = [problem(seed) for seed in seeds]
+        else:
+            # "spawn": the caller may hold threads (JAX, BLAS) that a forked child would inherit
+            # locked; a worker only imports numpy, scipy, pandas and cma.
+            context = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(workers, mp_context=context) as pool:
+                fits = list(pool.map(problem, seeds))
+        self.population_params_ = [
+            PopulationParams.from_vector(
+                x, initial.boredom_concentration, initial.persistence_shape
             )
-            self.population_params_.append(best)
-            self.fit_history_.append(
-                {"seed": seed, "loss": float(es.result.fbest), "evaluations": es.result.evaluations}
-            )
+            for x, _, _ in fits
+        ]
+        self.fit_history_ = [
+            {"seed": seed, "loss": loss, "evaluations": evaluations}
+            for seed, (_, loss, evaluations) in zip(seeds, fits, strict=True)
+        ]
 
     def _predict(self, features: pd.DataFrame) -> pd.DataFrame:
         difficulty = self.difficulty(features)
@@ -229,3 +228,84 @@ class ExtendedPredictor(RatePredictor):
         if self.fit_history_:
             table = pd.concat([pd.DataFrame(self.fit_history_), table], axis=1)
         return table
+
+
+def _n_workers(n_jobs: int | None, n_tasks: int) -> int:
+    """Worker processes for ``n_tasks`` seeds under scikit-learn's ``n_jobs`` convention."""
+    if multiprocessing.current_process().daemon:
+        return 1  # a daemonic process may not start children
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    cpus = cpus or 1
+    if n_jobs is None:
+        n_jobs = 1
+    elif n_jobs < 0:
+        n_jobs = max(cpus + 1 + n_jobs, 1)
+    elif n_jobs == 0:
+        raise ValueError("n_jobs must not be 0 (1: no worker processes; -1: one per CPU)")
+    return max(1, min(n_jobs, n_tasks))
+
+
+@dataclass(frozen=True)
+class _SeedFit:
+    """One seed's CMA-ES fit of the population parameters (picklable, for worker processes).
+
+    Minimises ``L(theta)`` of the module docstring over the box :data:`SEARCH_BOUNDS`, with a
+    cohort of ``n_players`` whose dice depend on the seed only; every candidate of a CMA-ES
+    generation is simulated in one :meth:`PopulationSimulator.run_many` pass.
+    """
+
+    difficulty: np.ndarray  # (n_levels,) of the fit sequence
+    observed: np.ndarray  # (n_observed,) positions of the levels with telemetry
+    target_pass: np.ndarray  # (n_observed,)
+    target_churn: np.ndarray  # (n_observed,)
+    var_pass: float
+    var_churn: float
+    churn_weight: float
+    initial: PopulationParams  # its fixed fields are kept
+    x0: np.ndarray  # (6,) start, in PopulationParams.to_vector coordinates
+    sigma0: float
+    max_evaluations: int
+    n_players: int
+
+    def losses(self, simulator: PopulationSimulator, candidates) -> list[float]:
+        """``L(theta)`` of each candidate vector, on one cohort (the same dice for all)."""
+        params = [
+            PopulationParams.from_vector(
+                np.asarray(x), self.initial.boredom_concentration, self.initial.persistence_shape
+            )
+            for x in candidates
+        ]
+        out = []
+        for result in simulator.run_many(self.difficulty, params):
+            # A level nobody reaches has no rates: count it as the worst (pass 0, churn 1).
+            pass_hat = np.nan_to_num(result.pass_rate[self.observed], nan=0.0)
+            churn_hat = np.nan_to_num(result.churn_rate[self.observed], nan=1.0)
+            out.append(
+                float(
+                    np.mean((pass_hat - self.target_pass) ** 2) / self.var_pass
+                    + self.churn_weight
+                    * np.mean((churn_hat - self.target_churn) ** 2)
+                    / self.var_churn
+                )
+            )
+        return out
+
+    def __call__(self, seed: int) -> tuple[np.ndarray, float, int]:
+        """Fit with cohort and optimiser seeded by ``seed``: ``(x_best, loss, evaluations)``."""
+        import cma  # a core dependency, imported here to keep `import sbi_churn` light
+
+        simulator = PopulationSimulator(len(self.difficulty), self.n_players, seed=seed)
+        lower, upper = SEARCH_BOUNDS
+        options = {
+            "seed": seed + 1,  # cma treats seed 0 as "from the clock"
+            "maxfevals": self.max_evaluations,
+            "bounds": [list(lower), list(upper)],
+            "verbose": -9,
+        }
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # cma's notes on bounds and numpy seeding
+            es = cma.CMAEvolutionStrategy(self.x0, self.sigma0, options)
+            while not es.stop():
+                candidates = es.ask()
+                es.tell(candidates, self.losses(simulator, candidates))
+        return np.asarray(es.result.xbest), float(es.result.fbest), int(es.result.evaluations)
