@@ -23,7 +23,11 @@ from sbi_churn.benchmark.human_like import HumanLikePlayer, HumanLikeSettings
 BENCHMARK = Path(__file__).resolve().parents[1] / "sbi_churn" / "data" / "benchmark"
 
 
-@pytest.mark.parametrize(("level", "skill_index", "episode"), [(3, 0, 0), (12, 4, 1), (48, 8, 2)])
+# Level 40, skill 0, episode 0 is one a booster's blast through a crate decides: it failed in 11
+# moves while blasts removed crates without counting them, and passes in 6 since they count.
+@pytest.mark.parametrize(
+    ("level", "skill_index", "episode"), [(3, 0, 0), (12, 4, 1), (40, 4, 0), (48, 8, 2)]
+)
 def test_committed_skill_plays_replay_from_their_seeds(level, skill_index, episode):
     settings = json.loads((BENCHMARK / "skill_curves_settings.json").read_text())
     plays = pd.read_csv(BENCHMARK / "skill_plays" / f"plays_level_{level:03d}.csv")
