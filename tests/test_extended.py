@@ -143,7 +143,7 @@ def plain_simulation(simulator: PopulationSimulator, d: np.ndarray, p: Populatio
     alive = np.ones(simulator.n_players, dtype=bool)
     pass_rate, churn_rate = [], []
     for level in range(len(d)):
-        first = simulator._first_block(level)
+        first, _ = simulator._first_block(level)
         threshold = np.float32(p.difficulty_scale * d[level])
         rates, churned = [], 0
         for i in np.flatnonzero(alive):

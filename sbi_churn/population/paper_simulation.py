@@ -178,6 +178,7 @@ class PopulationSimulator:
         self._boredom_cache: dict[int, np.ndarray] | None = {} if cache else None
         self._later_cache: dict[tuple[int, int], tuple] | None = {} if cache else None
         self._gamma_cache: tuple[float, np.ndarray] = (np.nan, np.empty(0))
+        self._boredom_brackets: tuple | None = None  # see _boredom
 
     def block_size(self, block: int) -> int:
         """Attempts in block ``block``: ``first_block`` twice, then doubling (4, 4, 8, 16, ...).
@@ -186,20 +187,22 @@ class PopulationSimulator:
         """
         return self.first_block * 2 ** max(0, block - 1)
 
-    def _first_block(self, level: int) -> np.ndarray:
+    def _first_block(self, level: int) -> tuple[np.ndarray, np.ndarray]:
         """Noise of every player's first ``first_block`` attempts at a level, ``(K, n_players)``.
 
         Nearly every player makes these attempts, so they are drawn for the whole cohort at
-        once (fast, and cached).
+        once (fast, and cached). Also returns each player's largest noise of attempts
+        ``1 .. K-1``, ``(n_players,)``: below the gap, none of them can pass.
         """
         if self._cache is not None and level in self._cache:
             return self._cache[level]
         rng = np.random.default_rng([self.seed, level + 1, 1])
         # Drawn player by player, stored attempt by attempt: attempt 0 is read for everyone.
         noise = rng.standard_normal((self.n_players, self.first_block), np.float32).T.copy()
+        top = noise[1:].max(axis=0) if self.first_block > 1 else np.full(self.n_players, -np.inf)
         if self._cache is not None:
-            self._cache[level] = noise
-        return noise
+            self._cache[level] = (noise, top)
+        return noise, top
 
     def _later_noise(self, level: int, players: np.ndarray, first: int, size: int) -> np.ndarray:
         """Noise of attempts ``first .. first + size - 1`` of the given players, ``(n, size)``.
@@ -217,30 +220,41 @@ class PopulationSimulator:
         u = ((z >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
         return special.ndtri(u).astype(np.float32)
 
-    def _later_block(
-        self, level: int, first: int, size: int, players: np.ndarray, used: int
-    ) -> np.ndarray:
-        """The first ``used`` attempts of the block of ``size`` from ``first``, ``(n, used)``.
+    def _later_candidates(
+        self, level: int, first: int, size: int, used: int, who: np.ndarray, gap: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Who may pass in the block of attempts ``first .. first + size - 1``, and their noise.
 
-        The noise is :meth:`_later_noise`'s; ``players`` may repeat (the same player in several
-        copies of the cohort) and each is hashed once. With ``cache`` the whole block is kept
-        for later runs (a ``(n_players, size)`` float32 array per level and block, filled for
-        the players who asked).
+        ``who`` are the players trying (repeats allowed: the same player in several copies),
+        ``gap`` the noise each needs at the block's start; a player whose largest noise in the
+        block is at most its gap fails every attempt of it, whatever the learning (the step is
+        subtracted). Returns the positions in ``who`` of the others and their noise of the
+        block's first ``used`` attempts, ``(n, used)``. Each player is hashed once; with
+        ``cache`` the block and its maxima are kept for later runs (``(n_players, size)``
+        float32 per level and block, filled for the players who asked).
         """
         if self._later_cache is None:
-            unique, where = np.unique(players, return_inverse=True)
-            return self._later_noise(level, unique, first, used)[where]
+            unique, where = np.unique(who, return_inverse=True)
+            noise = self._later_noise(level, unique, first, used)
+            may_pass = np.flatnonzero(noise.max(axis=1)[where] > gap)
+            return may_pass, noise[where[may_pass]]
         entry = self._later_cache.get((level, first))
         if entry is None:
-            entry = (np.zeros(self.n_players, bool), np.empty((self.n_players, size), np.float32))
+            entry = (
+                np.zeros(self.n_players, bool),
+                np.empty((self.n_players, size), np.float32),
+                np.empty(self.n_players, np.float32),
+            )
             self._later_cache[level, first] = entry
-        filled, noise = entry
-        missing = players[~filled[players]]
+        filled, noise, top = entry
+        missing = who[~filled[who]]
         if missing.size:
             missing = np.unique(missing)
             noise[missing] = self._later_noise(level, missing, first, size)
+            top[missing] = noise[missing].max(axis=1)
             filled[missing] = True
-        return noise[players, :used]
+        may_pass = np.flatnonzero(top[who] > gap)
+        return may_pass, noise[who[may_pass], :used]
 
     def _standard_persistence(self, shape: float) -> np.ndarray:
         """Gamma(shape) / shape quantiles of the players' persistence uniforms (mean 1)."""
@@ -279,8 +293,50 @@ class PopulationSimulator:
             allowed[c] = 1 + np.minimum(np.floor(persistence), self.max_attempts - 1)
             a = p.boredom_mean * p.boredom_concentration
             b = (1 - p.boredom_mean) * p.boredom_concentration
-            boredom[c] = special.betaincinv(a, b, self._boredom_u)
+            boredom[c] = self._boredom(a, b)
         return skill.T.copy(), allowed.T.copy(), boredom.T.copy()
+
+    def _boredom(self, a: float, b: float) -> np.ndarray:
+        """Boredom ``(n_players,)``: float32 Beta(a, b) quantiles of the players' uniforms.
+
+        Boredom only meets the players' boredom draws, in ``draw < b_i``. With ``cache`` (a
+        simulator run many times) the quantile, slow to compute, is computed exactly only at
+        every 16th player in order of uniform (the knots) and for the players who have a draw
+        between the quantiles of the knots around them; the others get the lower knot's, which
+        gives every comparison the same result.
+        """
+        if self._cache is None:
+            return special.betaincinv(a, b, self._boredom_u).astype(np.float32)
+        if self._boredom_brackets is None:
+            self._boredom_brackets = self._bracket_boredom_draws()
+        knots, below, above, offset, draws = self._boredom_brackets
+        at_knots = special.betaincinv(a, b, self._boredom_u[knots]).astype(np.float32)
+        lo, hi = at_knots[below], at_knots[above]
+        # Players with a draw in [lo, hi): the comparison depends on where b_i lies in it.
+        unsure = np.searchsorted(draws, hi + offset) > np.searchsorted(draws, lo + offset)
+        unsure &= below != above
+        boredom = lo
+        boredom[unsure] = special.betaincinv(a, b, self._boredom_u[unsure])
+        return boredom
+
+    def _bracket_boredom_draws(self):
+        """Knots and every player's sorted boredom draws for :meth:`_boredom`.
+
+        Returns the knots (players), each player's knots below and above (indices into the
+        knots; equal at a knot), the offsets ``2 * player`` and the draws of all levels sorted
+        per player and shifted by the offsets, so that one sorted array serves every player.
+        """
+        N, stride = self.n_players, 16
+        order = np.argsort(self._boredom_u, kind="stable")
+        rank = np.empty(N, np.int64)
+        rank[order] = np.arange(N)
+        knot_ranks = np.unique(np.r_[np.arange(0, N, stride), N - 1])
+        above = np.searchsorted(knot_ranks, rank)
+        below = np.where(knot_ranks[above] == rank, above, above - 1)
+        draws = np.stack([self._boredom_draw(level) for level in range(self.n_levels)], axis=1)
+        offset = 2.0 * np.arange(N)  # draws lie in [0, 1): player rows do not overlap
+        draws = (np.sort(draws, axis=1) + offset[:, None]).ravel()
+        return order[knot_ranks], below, above, offset, draws
 
     def run_many(
         self, difficulty: np.ndarray, params: list[PopulationParams]
@@ -315,14 +371,20 @@ class PopulationSimulator:
                 break
             players[level] = count
             gap = threshold[level] - skill
+            first_block = self._first_block(level)
             # Attempt 0: its learning step g * 0 is 0, so the noise meets the gap alone.
-            passed = self._first_block(level)[0, rows, None] > gap
+            passed = first_block[0][0, rows, None] > gap
             rate = (alive & passed).astype(float)  # 1 / attempts = 1 for a first-attempt pass
             retry = np.flatnonzero(alive & ~passed)
             if retry.size:
                 row, copy = np.divmod(retry, C)
                 ok, attempts = self._retries(
-                    level, rows[row], gap.ravel()[retry], learning[copy], allowed.ravel()[retry]
+                    level,
+                    first_block,
+                    rows[row],
+                    gap.ravel()[retry],
+                    learning[copy],
+                    allowed.ravel()[retry],
                 )
                 passed.ravel()[retry[ok]] = True
                 rate.ravel()[retry[ok]] = 1.0 / attempts[ok]
@@ -356,26 +418,34 @@ class PopulationSimulator:
         ]
 
     def _retries(
-        self, level: int, who: np.ndarray, gap: np.ndarray, g: np.ndarray, allowed: np.ndarray
+        self,
+        level: int,
+        first_block: tuple[np.ndarray, np.ndarray],
+        who: np.ndarray,
+        gap: np.ndarray,
+        g: np.ndarray,
+        allowed: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Attempts 1, 2, ... at a level of players who failed attempt 0, all ``(n,)``.
 
-        ``who`` are the players (whose dice), ``gap`` the noise they need to pass before any
-        failure, ``g`` their learning rate and ``allowed`` their attempts allowed. Attempt
-        ``k`` of the block starting at attempt ``k_b`` passes when
-        ``noise_k - g (k - k_b) > gap_b``, with ``gap_0 = gap`` and
+        ``first_block`` is :meth:`_first_block` of the level, ``who`` the players (whose dice),
+        ``gap`` the noise they need to pass before any failure, ``g`` their learning rate and
+        ``allowed`` their attempts allowed. Attempt ``k`` of the block starting at attempt
+        ``k_b`` passes when ``noise_k - g (k - k_b) > gap_b``, with ``gap_0 = gap`` and
         ``gap_b = gap_{b-1} - g * size_{b-1}`` rounded to float32 at each block's start.
         Returns whether each passed and its attempts (the passing attempt's number, or
         ``allowed`` for a player who failed out).
         """
         K = min(self.first_block, int(allowed.max()))
-        noise = self._first_block(level)
+        noise, top = first_block
         first_pass = np.full(who.size, K)  # attempt index of the first pass in block 0 (K: none)
+        may = np.flatnonzero(top[who] > gap)  # the others fail attempts 1 .. K-1
+        may_who, may_g, may_gap, may_allowed = who[may], g[may], gap[may], allowed[may]
         for k in range(K - 1, 0, -1):
-            ok = noise[k, who] - g * np.float32(k) > gap
-            if k >= allowed.min():
-                ok &= k < allowed
-            first_pass[ok] = k
+            ok = noise[k, may_who] - may_g * np.float32(k) > may_gap
+            if may.size and k >= may_allowed.min():
+                ok &= k < may_allowed
+            first_pass[may[ok]] = k
         passed = first_pass < K
         attempts = np.where(passed, first_pass + 1, np.minimum(K, allowed))
         # Later blocks, for those who failed the first block with attempts left (few).
@@ -386,13 +456,16 @@ class PopulationSimulator:
         while idx.size:
             size = min(self.block_size(block), self.max_attempts - first)
             K = min(size, int(left.max()))  # attempts no one may make are not drawn
-            noise = self._later_block(level, first, size, who, K)
-            success = noise - g[:, None] * np.arange(K, dtype=np.float32) > gap[:, None]
-            if left.min() < K:  # some players fail out inside this block
-                success &= np.arange(K) < left[:, None]
-            first_success = np.argmax(success, axis=1)
-            any_success = success[np.arange(idx.size), first_success]
-            used = np.minimum(np.where(any_success, first_success + 1, K), left)
+            may, noise = self._later_candidates(level, first, size, K, who, gap)
+            used = np.minimum(K, left)  # for who fails every attempt of the block
+            any_success = np.zeros(idx.size, dtype=bool)
+            if may.size:
+                success = noise - g[may, None] * np.arange(K, dtype=np.float32) > gap[may, None]
+                first_success = np.argmax(success, axis=1)
+                # A first success past the attempts allowed is a fail-out.
+                hit = success[np.arange(may.size), first_success] & (first_success < left[may])
+                any_success[may[hit]] = True
+                used[may[hit]] = first_success[hit] + 1
             attempts[idx] += used
             passed[idx[any_success]] = True
             left = left - used
