@@ -187,7 +187,12 @@ def test_fit_is_the_same_for_any_number_of_worker_processes():
     _, _, features, human = simulated_sequence(10, 2000)
     kwargs = dict(n_seeds=3, n_players_fit=300, max_evaluations=20, n_players_predict=1000)
     alone = ExtendedPredictor(**kwargs, n_jobs=1).fit(features, human)
-    side_by_side = ExtendedPredictor(**kwargs, n_jobs=2).fit(features, human)
-    assert alone.fit_history_ == side_by_side.fit_history_
-    pd.testing.assert_frame_equal(alone.population_table(), side_by_side.population_table())
-    pd.testing.assert_frame_equal(alone.predict(features), side_by_side.predict(features))
+    for n_jobs in (2, 3):
+        shared = ExtendedPredictor(**kwargs, n_jobs=n_jobs).fit(features, human)
+        assert alone.fit_history_ == shared.fit_history_
+        pd.testing.assert_frame_equal(alone.population_table(), shared.population_table())
+    pd.testing.assert_frame_equal(alone.predict(features), shared.predict(features))
+    # The seeds' strategies run side by side, yet each is the fit of its seed on its own.
+    kwargs["n_seeds"] = 1
+    last = ExtendedPredictor(**kwargs, random_state=2, n_jobs=1).fit(features, human)
+    assert last.fit_history_ == alone.fit_history_[2:]

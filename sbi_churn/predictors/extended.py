@@ -28,17 +28,15 @@ Roohi et al. (2020), as summarised in Section 3.3 of the 2021 paper:
 
 from __future__ import annotations
 
-import multiprocessing
-import os
 import warnings
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
 from ..population.paper_simulation import PopulationParams, PopulationSimulator
 from .base import RatePredictor
+from .baseline import BaselinePredictor
+from .extended_cma import PopulationLoss, fit_seeds, n_workers
 
 __all__ = ["SEARCH_BOUNDS", "ExtendedPredictor"]
 
@@ -80,11 +78,11 @@ class ExtendedPredictor(RatePredictor):
     baseline_alpha:
         Ridge penalty of the baseline regression (0: the paper's least squares).
     n_jobs:
-        Worker processes fitting the seeds side by side, in scikit-learn's convention: ``1``
-        (or ``None``) fits them one after another in this process, ``-1`` (the default) uses
-        one process per CPU this process may run on, ``-2`` all but one, and so on; never
-        more than ``n_seeds``. The fit does not depend on it: seed ``k`` is
-        ``random_state + k`` whichever process fits it.
+        Processes simulating the CMA-ES candidates, in scikit-learn's convention: ``1`` (or
+        ``None``) only this one, ``-1`` (the default) one per CPU this process may run on,
+        ``-2`` all but one, and so on. The seeds' strategies advance in lockstep and each
+        round's candidates are shared out (:mod:`sbi_churn.predictors.extended_cma`); the fit
+        does not depend on ``n_jobs``.
 
     Attributes
     ----------
@@ -131,9 +129,6 @@ class ExtendedPredictor(RatePredictor):
         return -(p_hat - self.difficulty_center_) / self.difficulty_spread_
 
     def _fit(self, features: pd.DataFrame, human: pd.DataFrame) -> None:
-        # Imported here: the optimiser's worker processes import this module, not scikit-learn.
-        from .baseline import BaselinePredictor
-
         self.baseline_ = BaselinePredictor(alpha=self.baseline_alpha, clip=False).fit(
             features.reset_index(), human.reset_index()
         )
@@ -150,7 +145,7 @@ class ExtendedPredictor(RatePredictor):
         lower, upper = SEARCH_BOUNDS
         target_pass = human["pass_rate"].to_numpy()
         target_churn = human["churn_rate"].to_numpy()
-        problem = _SeedFit(
+        objective = PopulationLoss(
             difficulty=difficulty,
             observed=features.index.get_indexer(human.index),
             target_pass=target_pass,
@@ -160,22 +155,19 @@ class ExtendedPredictor(RatePredictor):
             var_pass=max(float(np.var(target_pass)), 1e-6),
             var_churn=max(float(np.var(target_churn)), 1e-8),
             churn_weight=self.churn_weight,
-            initial=initial,
-            x0=np.clip(initial.to_vector(), lower + 1e-9, upper - 1e-9),
-            sigma0=self.sigma0,
-            max_evaluations=self.max_evaluations,
+            fixed=initial,
             n_players=self.n_players_fit,
         )
         seeds = [self.random_state + k for k in range(self.n_seeds)]
-        workers = _n_workers(self.n_jobs, len(seeds))
-        if workers == 1:
-            fits = [problem(seed) for seed in seeds]
-        else:
-            # "spawn": the caller may hold threads (JAX, BLAS) that a forked child would inherit
-            # locked; a worker only imports numpy, scipy, pandas and cma.
-            context = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(workers, mp_context=context) as pool:
-                fits = list(pool.map(problem, seeds))
+        fits = fit_seeds(
+            objective,
+            seeds,
+            x0=np.clip(initial.to_vector(), lower + 1e-9, upper - 1e-9),
+            sigma0=self.sigma0,
+            max_evaluations=self.max_evaluations,
+            bounds=SEARCH_BOUNDS,
+            n_jobs=n_workers(self.n_jobs, cap=8 * len(seeds)),
+        )
         self.population_params_ = [
             PopulationParams.from_vector(
                 x, initial.boredom_concentration, initial.persistence_shape
@@ -228,84 +220,3 @@ class ExtendedPredictor(RatePredictor):
         if self.fit_history_:
             table = pd.concat([pd.DataFrame(self.fit_history_), table], axis=1)
         return table
-
-
-def _n_workers(n_jobs: int | None, n_tasks: int) -> int:
-    """Worker processes for ``n_tasks`` seeds under scikit-learn's ``n_jobs`` convention."""
-    if multiprocessing.current_process().daemon:
-        return 1  # a daemonic process may not start children
-    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    cpus = cpus or 1
-    if n_jobs is None:
-        n_jobs = 1
-    elif n_jobs < 0:
-        n_jobs = max(cpus + 1 + n_jobs, 1)
-    elif n_jobs == 0:
-        raise ValueError("n_jobs must not be 0 (1: no worker processes; -1: one per CPU)")
-    return max(1, min(n_jobs, n_tasks))
-
-
-@dataclass(frozen=True)
-class _SeedFit:
-    """One seed's CMA-ES fit of the population parameters (picklable, for worker processes).
-
-    Minimises ``L(theta)`` of the module docstring over the box :data:`SEARCH_BOUNDS`, with a
-    cohort of ``n_players`` whose dice depend on the seed only; every candidate of a CMA-ES
-    generation is simulated in one :meth:`PopulationSimulator.run_many` pass.
-    """
-
-    difficulty: np.ndarray  # (n_levels,) of the fit sequence
-    observed: np.ndarray  # (n_observed,) positions of the levels with telemetry
-    target_pass: np.ndarray  # (n_observed,)
-    target_churn: np.ndarray  # (n_observed,)
-    var_pass: float
-    var_churn: float
-    churn_weight: float
-    initial: PopulationParams  # its fixed fields are kept
-    x0: np.ndarray  # (6,) start, in PopulationParams.to_vector coordinates
-    sigma0: float
-    max_evaluations: int
-    n_players: int
-
-    def losses(self, simulator: PopulationSimulator, candidates) -> list[float]:
-        """``L(theta)`` of each candidate vector, on one cohort (the same dice for all)."""
-        params = [
-            PopulationParams.from_vector(
-                np.asarray(x), self.initial.boredom_concentration, self.initial.persistence_shape
-            )
-            for x in candidates
-        ]
-        out = []
-        for result in simulator.run_many(self.difficulty, params):
-            # A level nobody reaches has no rates: count it as the worst (pass 0, churn 1).
-            pass_hat = np.nan_to_num(result.pass_rate[self.observed], nan=0.0)
-            churn_hat = np.nan_to_num(result.churn_rate[self.observed], nan=1.0)
-            out.append(
-                float(
-                    np.mean((pass_hat - self.target_pass) ** 2) / self.var_pass
-                    + self.churn_weight
-                    * np.mean((churn_hat - self.target_churn) ** 2)
-                    / self.var_churn
-                )
-            )
-        return out
-
-    def __call__(self, seed: int) -> tuple[np.ndarray, float, int]:
-        """Fit with cohort and optimiser seeded by ``seed``: ``(x_best, loss, evaluations)``."""
-        import cma  # a core dependency, imported here to keep `import sbi_churn` light
-
-        simulator = PopulationSimulator(len(self.difficulty), self.n_players, seed=seed)
-        lower, upper = SEARCH_BOUNDS
-        options = {
-            "seed": seed + 1,  # cma treats seed 0 as "from the clock"
-            "maxfevals": self.max_evaluations,
-            "bounds": [list(lower), list(upper)],
-            "verbose": -9,
-        }
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # cma's notes on bounds and numpy seeding
-            es = cma.CMAEvolutionStrategy(self.x0, self.sigma0, options)
-            while not es.stop():
-                candidates = es.ask()
-                es.tell(candidates, self.losses(simulator, candidates))
-        return np.asarray(es.result.xbest), float(es.result.fbest), int(es.result.evaluations)
