@@ -143,7 +143,7 @@ def plain_simulation(simulator: PopulationSimulator, d: np.ndarray, p: Populatio
     alive = np.ones(simulator.n_players, dtype=bool)
     pass_rate, churn_rate = [], []
     for level in range(len(d)):
-        first, _ = simulator._first_block(level)
+        first, _ = simulator.dice.first_attempts(level)
         threshold = np.float32(p.difficulty_scale * d[level])
         rates, churned = [], 0
         for i in np.flatnonzero(alive):
@@ -155,13 +155,13 @@ def plain_simulation(simulator: PopulationSimulator, d: np.ndarray, p: Populatio
                 if k < simulator.first_block:
                     noise = first[k, i]
                 else:
-                    noise = simulator._later_noise(level, np.array([i]), k, 1)[0, 0]
+                    noise = simulator.dice.later_noise(level, np.array([i]), k, 1)[0, 0]
                 if noise - g * np.float32(k - start) > gap:
                     passed = True
                     break
                 k += 1
             rates.append(1.0 / (k + 1) if passed else 0.0)
-            if not passed or simulator._boredom_draw(level)[i] < boredom[i]:
+            if not passed or simulator.dice.boredom_draw(level)[i] < boredom[i]:
                 churned += 1
                 alive[i] = False
         total = 0.0

@@ -10,7 +10,7 @@ Each simulated player ``i`` has three traits, drawn once:
 
 Players go through the levels in order. At level ``l`` with normalised difficulty ``d_l`` an
 attempt passes when ``s_i + eps > difficulty_scale * d_l``, ``eps ~ Normal(0, 1)``, fresh per
-attempt. After each failure the skill grows by ``learning_rate`` (for good: the player learns).
+attempt. After each failure the skill grows by ``learning_rate`` (for the rest of the level).
 When a player's failures at a level exceed ``m_i`` the player churns (quits at that level);
 after a pass the player churns with probability ``b_i``; otherwise the player goes on to the
 next level. So the population drifts level by level toward skilled, persistent players.
@@ -20,10 +20,17 @@ Per level, over the players who tried it:
 * ``pass_rate`` = mean of ``1 / attempts`` over players (0 for a player who never passed);
 * ``churn_rate`` = share of players who quit at that level.
 
-The simulation is vectorised over players (numpy); the loop over levels is inherent (who is
-left depends on every earlier level). Random numbers are common across parameter values: every
-draw is a fixed function of ``(seed, player, level, attempt)``, so an optimiser comparing two
-parameter vectors sees differences of the model, not of the dice.
+The simulation is vectorised over players and over parameter vectors (numpy); the loop over
+levels is inherent (who is left depends on every earlier level). Random numbers are common
+across parameter values (:mod:`sbi_churn.population.cohort_dice`), so an optimiser comparing
+two parameter vectors sees differences of the model, not of the dice.
+
+Implementation note, kept bit for bit from the first version: attempts are simulated in blocks
+of 4, 4, 8, 16, ... attempts; the skill gained by the failures of earlier blocks is added at a
+block's start, but within a block the step ``learning_rate * j`` (``j`` failures since the
+block's start) is subtracted from the skill instead of added (see
+:meth:`PopulationSimulator._retries`). The model above would add it; correcting it changes
+the simulated rates and every fit on them.
 """
 
 from __future__ import annotations
@@ -32,6 +39,8 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 from scipy import special
+
+from .cohort_dice import CohortDice
 
 __all__ = ["PopulationParams", "PopulationSimulator", "SimulationResult", "simulate_population"]
 
@@ -125,12 +134,10 @@ class SimulationResult:
 class PopulationSimulator:
     """Simulates one population (fixed ``n_players`` and ``seed``) for any parameters.
 
-    Every draw is a fixed function of ``(seed, player, level, attempt)``, so a player's dice do
-    not depend on the parameters or on who else is still playing: the first ``first_block``
-    attempts of a level come from a generator keyed by ``(seed, level)`` for the whole cohort,
-    later attempts (few players make them) from a counter-based hash for those players only.
-    With ``cache`` the first blocks are kept for later runs (``4 * n_players * first_block``
-    bytes per level); results are the same with or without it.
+    Its random draws are those of a :class:`~sbi_churn.population.cohort_dice.CohortDice`
+    (``dice``): a fixed function of ``(seed, player, level, attempt)``, so the same for every
+    parameter vector. With ``cache`` they are kept for later runs; results are the same with
+    or without it.
 
     Parameters
     ----------
@@ -166,110 +173,22 @@ class PopulationSimulator:
         self.seed = seed
         self.max_attempts = max_attempts
         self.first_block = first_block
-        traits = np.random.default_rng([seed, 0, 0])
-        self._skill_z = traits.standard_normal(n_players)
-        self._persistence_u = traits.random(n_players)
-        self._boredom_u = traits.random(n_players)
-        if max_attempts > 256 or n_players >= 2**24 or n_levels >= 2**24:  # the hash's fields
-            raise ValueError("the simulation supports <= 256 attempts and < 2^24 players")
-        self._seed_hash = _splitmix64(np.array([seed], dtype=np.uint64))[0]
-        # Lazily filled level -> noise of the first block; generated once and reused.
-        self._cache: dict[int, np.ndarray] | None = {} if cache else None
-        self._boredom_cache: dict[int, np.ndarray] | None = {} if cache else None
-        self._later_cache: dict[tuple[int, int], tuple] | None = {} if cache else None
-        self._gamma_cache: tuple[float, np.ndarray] = (np.nan, np.empty(0))
-        self._boredom_brackets: tuple | None = None  # see _boredom
+        self.dice = CohortDice(
+            n_levels,
+            n_players,
+            seed,
+            max_attempts=max_attempts,
+            first_block=first_block,
+            cache=cache,
+        )
 
     def block_size(self, block: int) -> int:
         """Attempts in block ``block``: ``first_block`` twice, then doubling (4, 4, 8, 16, ...).
 
-        Blocks after the first only batch the work: the draws do not depend on them.
+        Blocks batch the work over the players still trying; the draws do not depend on them,
+        but the skill gained by failures is added (in float32) at each block's start.
         """
         return self.first_block * 2 ** max(0, block - 1)
-
-    def _first_block(self, level: int) -> tuple[np.ndarray, np.ndarray]:
-        """Noise of every player's first ``first_block`` attempts at a level, ``(K, n_players)``.
-
-        Nearly every player makes these attempts, so they are drawn for the whole cohort at
-        once (fast, and cached). Also returns each player's largest noise of attempts
-        ``1 .. K-1``, ``(n_players,)``: below the gap, none of them can pass.
-        """
-        if self._cache is not None and level in self._cache:
-            return self._cache[level]
-        rng = np.random.default_rng([self.seed, level + 1, 1])
-        # Drawn player by player, stored attempt by attempt: attempt 0 is read for everyone.
-        noise = rng.standard_normal((self.n_players, self.first_block), np.float32).T.copy()
-        top = noise[1:].max(axis=0) if self.first_block > 1 else np.full(self.n_players, -np.inf)
-        if self._cache is not None:
-            self._cache[level] = (noise, top)
-        return noise, top
-
-    def _later_noise(self, level: int, players: np.ndarray, first: int, size: int) -> np.ndarray:
-        """Noise of attempts ``first .. first + size - 1`` of the given players, ``(n, size)``.
-
-        Few players get this far, so the draws are made for them only, from a counter-based
-        hash (SplitMix64) of ``(seed, level, player, attempt)``: a player's dice do not depend
-        on who else is still trying.
-        """
-        key = (
-            (np.uint64(level) << np.uint64(40))
-            | (players.astype(np.uint64)[:, None] << np.uint64(8))
-            | np.arange(first, first + size, dtype=np.uint64)[None, :]
-        )
-        z = _splitmix64(key ^ self._seed_hash)
-        u = ((z >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
-        return special.ndtri(u).astype(np.float32)
-
-    def _later_candidates(
-        self, level: int, first: int, size: int, used: int, who: np.ndarray, gap: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Who may pass in the block of attempts ``first .. first + size - 1``, and their noise.
-
-        ``who`` are the players trying (repeats allowed: the same player in several copies),
-        ``gap`` the noise each needs at the block's start; a player whose largest noise in the
-        block is at most its gap fails every attempt of it, whatever the learning (the step is
-        subtracted). Returns the positions in ``who`` of the others and their noise of the
-        block's first ``used`` attempts, ``(n, used)``. Each player is hashed once; with
-        ``cache`` the block and its maxima are kept for later runs (``(n_players, size)``
-        float32 per level and block, filled for the players who asked).
-        """
-        if self._later_cache is None:
-            unique, where = np.unique(who, return_inverse=True)
-            noise = self._later_noise(level, unique, first, used)
-            may_pass = np.flatnonzero(noise.max(axis=1)[where] > gap)
-            return may_pass, noise[where[may_pass]]
-        entry = self._later_cache.get((level, first))
-        if entry is None:
-            entry = (
-                np.zeros(self.n_players, bool),
-                np.empty((self.n_players, size), np.float32),
-                np.empty(self.n_players, np.float32),
-            )
-            self._later_cache[level, first] = entry
-        filled, noise, top = entry
-        missing = who[~filled[who]]
-        if missing.size:
-            missing = np.unique(missing)
-            noise[missing] = self._later_noise(level, missing, first, size)
-            top[missing] = noise[missing].max(axis=1)
-            filled[missing] = True
-        may_pass = np.flatnonzero(top[who] > gap)
-        return may_pass, noise[who[may_pass], :used]
-
-    def _standard_persistence(self, shape: float) -> np.ndarray:
-        """Gamma(shape) / shape quantiles of the players' persistence uniforms (mean 1)."""
-        if self._gamma_cache[0] != shape:
-            self._gamma_cache = (shape, special.gammaincinv(shape, self._persistence_u) / shape)
-        return self._gamma_cache[1]
-
-    def _boredom_draw(self, level: int) -> np.ndarray:
-        """Uniform draws ``(n_players,)`` deciding boredom churn after a pass at ``level``."""
-        if self._boredom_cache is not None and level in self._boredom_cache:
-            return self._boredom_cache[level]
-        draw = np.random.default_rng([self.seed, level + 1, 0]).random(self.n_players, np.float32)
-        if self._boredom_cache is not None:
-            self._boredom_cache[level] = draw
-        return draw
 
     def run(self, difficulty: np.ndarray, params: PopulationParams) -> SimulationResult:
         """Simulate the cohort through levels with normalised difficulty ``(n_levels,)``."""
@@ -287,56 +206,14 @@ class PopulationSimulator:
         allowed = np.empty((C, N), np.int64)
         boredom = np.empty((C, N), np.float32)
         for c, p in enumerate(params):
-            skill[c] = p.skill_mean + p.skill_sd * self._skill_z
+            skill[c] = p.skill_mean + p.skill_sd * self.dice.skill_z
             # Attempts a player may make at one level before failing out: persistence + 1.
-            persistence = p.persistence_mean * self._standard_persistence(p.persistence_shape)
+            persistence = p.persistence_mean * self.dice.standard_persistence(p.persistence_shape)
             allowed[c] = 1 + np.minimum(np.floor(persistence), self.max_attempts - 1)
             a = p.boredom_mean * p.boredom_concentration
             b = (1 - p.boredom_mean) * p.boredom_concentration
-            boredom[c] = self._boredom(a, b)
+            boredom[c] = self.dice.boredom(a, b)
         return skill.T.copy(), allowed.T.copy(), boredom.T.copy()
-
-    def _boredom(self, a: float, b: float) -> np.ndarray:
-        """Boredom ``(n_players,)``: float32 Beta(a, b) quantiles of the players' uniforms.
-
-        Boredom only meets the players' boredom draws, in ``draw < b_i``. With ``cache`` (a
-        simulator run many times) the quantile, slow to compute, is computed exactly only at
-        every 16th player in order of uniform (the knots) and for the players who have a draw
-        between the quantiles of the knots around them; the others get the lower knot's, which
-        gives every comparison the same result.
-        """
-        if self._cache is None:
-            return special.betaincinv(a, b, self._boredom_u).astype(np.float32)
-        if self._boredom_brackets is None:
-            self._boredom_brackets = self._bracket_boredom_draws()
-        knots, below, above, offset, draws = self._boredom_brackets
-        at_knots = special.betaincinv(a, b, self._boredom_u[knots]).astype(np.float32)
-        lo, hi = at_knots[below], at_knots[above]
-        # Players with a draw in [lo, hi): the comparison depends on where b_i lies in it.
-        unsure = np.searchsorted(draws, hi + offset) > np.searchsorted(draws, lo + offset)
-        unsure &= below != above
-        boredom = lo
-        boredom[unsure] = special.betaincinv(a, b, self._boredom_u[unsure])
-        return boredom
-
-    def _bracket_boredom_draws(self):
-        """Knots and every player's sorted boredom draws for :meth:`_boredom`.
-
-        Returns the knots (players), each player's knots below and above (indices into the
-        knots; equal at a knot), the offsets ``2 * player`` and the draws of all levels sorted
-        per player and shifted by the offsets, so that one sorted array serves every player.
-        """
-        N, stride = self.n_players, 16
-        order = np.argsort(self._boredom_u, kind="stable")
-        rank = np.empty(N, np.int64)
-        rank[order] = np.arange(N)
-        knot_ranks = np.unique(np.r_[np.arange(0, N, stride), N - 1])
-        above = np.searchsorted(knot_ranks, rank)
-        below = np.where(knot_ranks[above] == rank, above, above - 1)
-        draws = np.stack([self._boredom_draw(level) for level in range(self.n_levels)], axis=1)
-        offset = 2.0 * np.arange(N)  # draws lie in [0, 1): player rows do not overlap
-        draws = (np.sort(draws, axis=1) + offset[:, None]).ravel()
-        return order[knot_ranks], below, above, offset, draws
 
     def run_many(
         self, difficulty: np.ndarray, params: list[PopulationParams]
@@ -371,7 +248,7 @@ class PopulationSimulator:
                 break
             players[level] = count
             gap = threshold[level] - skill
-            first_block = self._first_block(level)
+            first_block = self.dice.first_attempts(level)
             # Attempt 0: its learning step g * 0 is 0, so the noise meets the gap alone.
             passed = first_block[0][0, rows, None] > gap
             rate = (alive & passed).astype(float)  # 1 / attempts = 1 for a first-attempt pass
@@ -388,7 +265,7 @@ class PopulationSimulator:
                 )
                 passed.ravel()[retry[ok]] = True
                 rate.ravel()[retry[ok]] = 1.0 / attempts[ok]
-            churned = alive & (~passed | (self._boredom_draw(level)[rows, None] < boredom))
+            churned = alive & (~passed | (self.dice.boredom_draw(level)[rows, None] < boredom))
             sums[level, 0] = _sum_over_players(rate)
             sums[level, 1] = _sum_over_players(rate * rate)
             sums[level, 2] = _count_over_players(churned)
@@ -432,7 +309,8 @@ class PopulationSimulator:
         ``gap`` the noise they need to pass before any failure, ``g`` their learning rate and
         ``allowed`` their attempts allowed. Attempt ``k`` of the block starting at attempt
         ``k_b`` passes when ``noise_k - g (k - k_b) > gap_b``, with ``gap_0 = gap`` and
-        ``gap_b = gap_{b-1} - g * size_{b-1}`` rounded to float32 at each block's start.
+        ``gap_b = gap_{b-1} - g * size_{b-1}`` rounded to float32 at each block's start (the
+        within-block sign is the module docstring's implementation note).
         Returns whether each passed and its attempts (the passing attempt's number, or
         ``allowed`` for a player who failed out).
         """
@@ -456,7 +334,7 @@ class PopulationSimulator:
         while idx.size:
             size = min(self.block_size(block), self.max_attempts - first)
             K = min(size, int(left.max()))  # attempts no one may make are not drawn
-            may, noise = self._later_candidates(level, first, size, K, who, gap)
+            may, noise = self.dice.later_candidates(level, first, size, K, who, gap)
             used = np.minimum(K, left)  # for who fails every attempt of the block
             any_success = np.zeros(idx.size, dtype=bool)
             if may.size:
@@ -492,20 +370,6 @@ def _sum_over_players(x: np.ndarray) -> np.ndarray:
     if x.shape[1] > 1:
         return x.sum(axis=0)
     return np.cumsum(x[:, 0])[-1:]
-
-
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
-_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
-_MIX2 = np.uint64(0x94D049BB133111EB)
-
-
-def _splitmix64(x: np.ndarray) -> np.ndarray:
-    """SplitMix64 finaliser, elementwise on uint64 (wrapping arithmetic is intended)."""
-    with np.errstate(over="ignore"):
-        z = x + _GOLDEN
-        z = (z ^ (z >> np.uint64(30))) * _MIX1
-        z = (z ^ (z >> np.uint64(27))) * _MIX2
-        return z ^ (z >> np.uint64(31))
 
 
 def simulate_population(
