@@ -6,12 +6,28 @@ import click
 
 
 def nuts_options(warmup: int, draws: int):
-    """``--chains --warmup --draws --seed``, with the command's own warm-up and draw defaults."""
+    """``--chains --warmup --draws --seed --target-accept --max-tree-depth``, with the command's
+    own warm-up and draw defaults."""
     options = [
         click.option("--chains", type=click.IntRange(min=1), default=4, show_default=True),
         click.option("--warmup", type=click.IntRange(min=1), default=warmup, show_default=True),
         click.option("--draws", type=click.IntRange(min=1), default=draws, show_default=True),
         click.option("--seed", type=int, default=0, show_default=True),
+        click.option(
+            "--target-accept",
+            type=click.FloatRange(0, 1, min_open=True, max_open=True),
+            default=0.85,
+            show_default=True,
+            help="NUTS target acceptance; raise it (0.95) if the fit reports divergences.",
+        ),
+        click.option(
+            "--max-tree-depth",
+            type=click.IntRange(min=1),
+            default=8,
+            show_default=True,
+            help="NUTS tree depth cap (at most 2^depth - 1 leapfrog steps a draw); a low cap "
+            "makes a quick rough fit.",
+        ),
     ]
 
     def decorate(command):

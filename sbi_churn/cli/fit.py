@@ -41,21 +41,6 @@ from ._posterior_report import (
     help="Probability of the predictive intervals.",
 )
 @click.option(
-    "--target-accept",
-    type=click.FloatRange(0, 1, min_open=True, max_open=True),
-    default=0.85,
-    show_default=True,
-    help="NUTS target acceptance; raise it (0.95) if the fit reports divergences.",
-)
-@click.option(
-    "--max-tree-depth",
-    type=click.IntRange(min=1),
-    default=8,
-    show_default=True,
-    help="NUTS tree depth cap (at most 2^depth - 1 leapfrog steps a draw); a low cap "
-    "makes a quick rough fit.",
-)
-@click.option(
     "--grid-skill",
     type=click.IntRange(min=2),
     default=16,

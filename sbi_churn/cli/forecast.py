@@ -78,6 +78,8 @@ def forecast(
     warmup,
     draws,
     seed,
+    target_accept,
+    max_tree_depth,
     compare,
     out,
 ) -> None:
@@ -131,7 +133,12 @@ def forecast(
         f"fitting ({chains} chains x {warmup}+{draws})" + "".join(f", {name}" for name in others)
     )
     bayesian = BayesianPopulationPredictor(
-        num_chains=chains, num_warmup=warmup, num_samples=draws, seed=seed
+        num_chains=chains,
+        num_warmup=warmup,
+        num_samples=draws,
+        target_accept=target_accept,
+        max_tree_depth=max_tree_depth,
+        seed=seed,
     )
     result = forecast_new_levels(
         features,
