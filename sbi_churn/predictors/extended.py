@@ -51,6 +51,11 @@ SEARCH_BOUNDS = (
     np.array([3, np.log(5.0), np.log(5.0), np.log(1.0), np.log(100.0), 0.0]),
 )
 
+#: Player-levels a fit must simulate (seeds x evaluations x players x levels) before an
+#: automatic ``n_jobs`` starts worker processes: about 8 s of simulation here, against about a
+#: second to start a worker (the main job's fit simulates 7.6e8).
+_WORTH_A_WORKER = 10**8
+
 
 class ExtendedPredictor(RatePredictor):
     """Player-population simulation on baseline difficulty, parameters fitted by CMA-ES.
@@ -80,9 +85,10 @@ class ExtendedPredictor(RatePredictor):
     n_jobs:
         Processes simulating the CMA-ES candidates, in scikit-learn's convention: ``1`` (or
         ``None``) only this one, ``-1`` (the default) one per CPU this process may run on,
-        ``-2`` all but one, and so on. The seeds' strategies advance in lockstep and each
-        round's candidates are shared out (:mod:`sbi_churn.predictors.extended_cma`); the fit
-        does not depend on ``n_jobs``.
+        ``-2`` all but one, and so on; a negative ``n_jobs`` stays in this process for a fit
+        too small to repay starting workers (:data:`_WORTH_A_WORKER`). The seeds' strategies
+        advance in lockstep and each round's candidates are shared out
+        (:mod:`sbi_churn.predictors.extended_cma`); the fit does not depend on ``n_jobs``.
 
     Attributes
     ----------
@@ -166,7 +172,7 @@ class ExtendedPredictor(RatePredictor):
             sigma0=self.sigma0,
             max_evaluations=self.max_evaluations,
             bounds=SEARCH_BOUNDS,
-            n_jobs=n_workers(self.n_jobs, cap=8 * len(seeds)),
+            n_jobs=n_workers(self._n_jobs(len(features)), cap=8 * len(seeds)),
         )
         self.population_params_ = [
             PopulationParams.from_vector(
@@ -178,6 +184,13 @@ class ExtendedPredictor(RatePredictor):
             {"seed": seed, "loss": loss, "evaluations": evaluations}
             for seed, (_, loss, evaluations) in zip(seeds, fits, strict=True)
         ]
+
+    def _n_jobs(self, n_levels: int) -> int | None:
+        """``n_jobs``, except 1 for an automatic (negative) one on a fit too small to share."""
+        simulated = self.n_seeds * self.max_evaluations * self.n_players_fit * n_levels
+        if self.n_jobs is not None and self.n_jobs < 0 and simulated < _WORTH_A_WORKER:
+            return 1
+        return self.n_jobs
 
     def _predict(self, features: pd.DataFrame) -> pd.DataFrame:
         difficulty = self.difficulty(features)
