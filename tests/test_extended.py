@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from scipy import stats
 
 from sbi_churn.population.paper_simulation import (
     PopulationParams,
@@ -134,9 +135,8 @@ def test_batched_simulation_equals_separate_runs():
 def plain_simulation(simulator: PopulationSimulator, d: np.ndarray, p: PopulationParams):
     """The model written as a loop over players and attempts, on the simulator's dice.
 
-    Attempt ``k`` of a level passes when ``noise_k - g (k - k_b) > gap_b`` in float32, where
-    ``k_b`` starts ``k``'s block of draws and ``gap_b`` is the noise needed to pass at that
-    block's start, lowered by ``g`` per failure before it (rounded to float32 per block).
+    Attempt ``k = 0, 1, ...`` of a level passes when ``noise_k + g k > gap`` in float32, ``gap``
+    the noise needed before any failure: the skill grows by ``g`` per failure. No blocks.
     """
     skill, allowed, boredom = (a[:, 0] for a in simulator._traits([p]))
     g = np.float32(p.learning_rate)
@@ -147,16 +147,13 @@ def plain_simulation(simulator: PopulationSimulator, d: np.ndarray, p: Populatio
         threshold = np.float32(p.difficulty_scale * d[level])
         rates, churned = [], 0
         for i in np.flatnonzero(alive):
-            gap, start, block, passed, k = np.float32(threshold - skill[i]), 0, 0, False, 0
+            gap, passed, k = np.float32(threshold - skill[i]), False, 0
             while k < allowed[i]:
-                if k == start + simulator.block_size(block):
-                    gap = np.float32(np.float64(gap) - np.float64(g) * (k - start))
-                    start, block = k, block + 1
                 if k < simulator.first_block:
                     noise = first[k, i]
                 else:
                     noise = simulator.dice.later_noise(level, np.array([i]), k, 1)[0, 0]
-                if noise - g * np.float32(k - start) > gap:
+                if noise + g * np.float32(k) > gap:
                     passed = True
                     break
                 k += 1
@@ -172,15 +169,58 @@ def plain_simulation(simulator: PopulationSimulator, d: np.ndarray, p: Populatio
     return np.array(pass_rate), np.array(churn_rate)
 
 
-def test_vectorised_simulation_equals_the_model_played_player_by_player():
-    # Hard levels and persistent players, so that attempts reach the hashed blocks (>= 8).
-    d = np.array([0.5, 2.5, -1.0, 3.0, 1.5, 0.0])
-    params = PopulationParams(persistence_mean=40.0, learning_rate=0.02, boredom_mean=0.05)
-    simulator = PopulationSimulator(len(d), 300, seed=11)
-    result = simulator.run(d, params)
-    pass_rate, churn_rate = plain_simulation(simulator, d, params)
-    np.testing.assert_array_equal(result.pass_rate, pass_rate)
-    np.testing.assert_array_equal(result.churn_rate, churn_rate)
+@pytest.mark.parametrize("learning_rate", [0.02, 0.4])
+def test_vectorised_simulation_equals_the_model_played_player_by_player(learning_rate):
+    # Hard levels and persistent players, so that attempts reach the hashed blocks (>= 8); a
+    # large learning rate makes a block's later attempts the likelier passes, so a pruning
+    # bound that ignored the learning within a block would lose passes.
+    d = np.array([0.5, 2.5, -1.0, 3.0, 1.5, 5.0, 0.0])
+    params = PopulationParams(persistence_mean=40.0, learning_rate=learning_rate, boredom_mean=0.05)
+    for cache in (True, False):
+        simulator = PopulationSimulator(len(d), 300, seed=11, cache=cache)
+        result = simulator.run(d, params)
+        pass_rate, churn_rate = plain_simulation(simulator, d, params)
+        np.testing.assert_array_equal(result.pass_rate, pass_rate)
+        np.testing.assert_array_equal(result.churn_rate, churn_rate)
+
+
+def test_a_players_chance_to_pass_grows_with_each_failed_attempt():
+    # One hard level, a large learning rate, and every player allowed exactly m + 1 attempts
+    # (persistence_shape 1e4: persistence m + 1/2 +- 0.01). Without boredom the churn is the
+    # share failing attempts 0 .. m, so runs with m = 0 .. 8 on the same dice give the
+    # survival S(k) of one cohort and the pass share of attempt k among those who reach it,
+    # h_k = 1 - S(k + 1) / S(k), across the block boundary at attempt 4.
+    n, g = 40_000, 0.5
+    simulator = PopulationSimulator(1, n, seed=3)
+    difficulty = np.array([1.0])
+    survival = [1.0]
+    for m in range(9):
+        params = PopulationParams(
+            skill_mean=-1.5,
+            skill_sd=0.5,
+            difficulty_scale=0.9,
+            learning_rate=g,
+            persistence_mean=m + 0.5,
+            persistence_shape=1e4,
+            boredom_mean=1e-9,
+        )
+        survival.append(simulator.run(difficulty, params).churn_rate[0])
+    survival = np.array(survival)
+    reached = n * survival[:-1]
+    hazard = 1 - survival[1:] / survival[:-1]
+    se = np.sqrt(hazard * (1 - hazard) / reached)
+    # Neighbouring shares share no attempt: the difference's se adds the two in quadrature.
+    rise = np.diff(hazard) / np.sqrt(se[1:] ** 2 + se[:-1] ** 2)
+    assert rise.min() > -3, rise
+    # The model's hazard, by quadrature over skill s ~ Normal(-1.5, 0.5) of the survivors:
+    # h_k = E[S_k(s) p_k(s)] / E[S_k(s)], p_k(s) = Phi(s + g k - 0.9), S_k = prod (1 - p_j).
+    z, w = np.polynomial.hermite_e.hermegauss(80)
+    p_k = stats.norm.cdf(-1.5 + 0.5 * z[None, :] + g * np.arange(9)[:, None] - 0.9)
+    s_k = np.cumprod(np.vstack([np.ones_like(z), 1 - p_k[:-1]]), axis=0)
+    expected = (s_k * p_k) @ w / (s_k @ w)
+    assert np.all(np.diff(expected) > 0)
+    # 9 comparisons, |z| < 4 fails by chance with probability about 9 * 6e-5.
+    assert np.abs((hazard - expected) / se).max() < 4, (hazard, expected, se)
 
 
 def test_fit_is_the_same_for_any_number_of_worker_processes():

@@ -89,22 +89,33 @@ class CohortDice:
         return special.ndtri(u).astype(np.float32)
 
     def later_candidates(
-        self, level: int, first: int, size: int, used: int, who: np.ndarray, gap: np.ndarray
+        self,
+        level: int,
+        first: int,
+        size: int,
+        used: int,
+        who: np.ndarray,
+        gap: np.ndarray,
+        g: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Who may pass in the block of attempts ``first .. first + size - 1``, and their noise.
 
         ``who`` are the players trying (repeats allowed: the same player in several copies of
-        the cohort), ``gap`` the noise each needs at the block's start; a player whose largest
-        noise in the block is at most its gap fails every attempt of it (the simulation's
-        within-block step only raises the bar). Returns the positions in ``who`` of the others
-        and their noise of the block's first ``used`` attempts, ``(n, used)``. Each player is
-        hashed once; with ``cache`` the block and its maxima are kept (``(n_players, size)``
-        float32 per level and block, filled for the players who asked).
+        the cohort), ``gap`` the noise each needs before any failure at the level and ``g >= 0``
+        its learning rate, all float32 ``(n,)``; attempt ``k`` passes when
+        ``noise_k + g * float32(k) > gap``. Only the block's first ``used`` attempts are made,
+        so a player with ``top + g * float32(first + used - 1) <= gap``, ``top`` its largest
+        noise of the block, fails all of them (float32 rounding is monotone, so the bound is at
+        least each attempt's ``noise_k + g k``). Returns the positions in ``who`` of the
+        others and their noise of the block's first ``used`` attempts, ``(n, used)``. Each
+        player is hashed once; with ``cache`` the block and its maxima are kept
+        (``(n_players, size)`` float32 per level and block, filled for the players who asked).
         """
+        lift = g * np.float32(first + used - 1)  # the largest learning within the block
         if not self.cache:
             unique, where = np.unique(who, return_inverse=True)
             noise = self.later_noise(level, unique, first, used)
-            may_pass = np.flatnonzero(noise.max(axis=1)[where] > gap)
+            may_pass = np.flatnonzero(noise.max(axis=1)[where] + lift > gap)
             return may_pass, noise[where[may_pass]]
         entry = self._later.get((level, first))
         if entry is None:
@@ -121,7 +132,8 @@ class CohortDice:
             noise[missing] = self.later_noise(level, missing, first, size)
             top[missing] = noise[missing].max(axis=1)
             filled[missing] = True
-        may_pass = np.flatnonzero(top[who] > gap)
+        # top spans the whole block, used attempts or more: a looser bound, as safe.
+        may_pass = np.flatnonzero(top[who] + lift > gap)
         return may_pass, noise[who[may_pass], :used]
 
     def boredom_draw(self, level: int) -> np.ndarray:

@@ -8,9 +8,15 @@ Each simulated player ``i`` has three traits, drawn once:
 * boredom ``b_i ~ Beta`` with mean ``boredom_mean`` and concentration ``boredom_concentration``:
   the probability of quitting right after passing a level.
 
-Players go through the levels in order. At level ``l`` with normalised difficulty ``d_l`` an
-attempt passes when ``s_i + eps > difficulty_scale * d_l``, ``eps ~ Normal(0, 1)``, fresh per
-attempt. After each failure the skill grows by ``learning_rate`` (for the rest of the level).
+Players go through the levels in order. At level ``l`` with normalised difficulty ``d_l`` the
+player needs the noise ``gap_i = difficulty_scale * d_l - s_i`` to pass, and the skill grows by
+``g = learning_rate`` after each failed attempt (for the rest of the level), so attempt
+``k = 0, 1, 2, ...`` passes when
+
+    eps_k + g * k > gap_i,    eps_k ~ Normal(0, 1) fresh per attempt,
+
+i.e. ``s_i + g k + eps_k > difficulty_scale * d_l``; the pass probability of attempt ``k`` is
+``Phi(s_i + g k - difficulty_scale * d_l)``, rising with ``k``.
 When a player's failures at a level exceed ``m_i`` the player churns (quits at that level);
 after a pass the player churns with probability ``b_i``; otherwise the player goes on to the
 next level. So the population drifts level by level toward skilled, persistent players.
@@ -25,12 +31,9 @@ levels is inherent (who is left depends on every earlier level). Random numbers 
 across parameter values (:mod:`sbi_churn.population.cohort_dice`), so an optimiser comparing
 two parameter vectors sees differences of the model, not of the dice.
 
-Implementation note, kept bit for bit from the first version: attempts are simulated in blocks
-of 4, 4, 8, 16, ... attempts; the skill gained by the failures of earlier blocks is added at a
-block's start, but within a block the step ``learning_rate * j`` (``j`` failures since the
-block's start) is subtracted from the skill instead of added (see
-:meth:`PopulationSimulator._retries`). The model above would add it; correcting it changes
-the simulated rates and every fit on them.
+The attempts are simulated in blocks of 4, 4, 8, 16, ... attempts (for the players still trying)
+only to batch the work: the rule above is evaluated as written, in float32
+(``eps_k + g * float32(k) > gap``), so the blocks do not change any outcome.
 """
 
 from __future__ import annotations
@@ -185,8 +188,8 @@ class PopulationSimulator:
     def block_size(self, block: int) -> int:
         """Attempts in block ``block``: ``first_block`` twice, then doubling (4, 4, 8, 16, ...).
 
-        Blocks batch the work over the players still trying; the draws do not depend on them,
-        but the skill gained by failures is added (in float32) at each block's start.
+        Blocks batch the work over the players still trying; neither the draws nor the
+        outcomes depend on them.
         """
         return self.first_block * 2 ** max(0, block - 1)
 
@@ -305,22 +308,24 @@ class PopulationSimulator:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Attempts 1, 2, ... at a level of players who failed attempt 0, all ``(n,)``.
 
-        ``first_block`` is :meth:`_first_block` of the level, ``who`` the players (whose dice),
-        ``gap`` the noise they need to pass before any failure, ``g`` their learning rate and
-        ``allowed`` their attempts allowed. Attempt ``k`` of the block starting at attempt
-        ``k_b`` passes when ``noise_k - g (k - k_b) > gap_b``, with ``gap_0 = gap`` and
-        ``gap_b = gap_{b-1} - g * size_{b-1}`` rounded to float32 at each block's start (the
-        within-block sign is the module docstring's implementation note).
+        ``first_block`` is :meth:`CohortDice.first_attempts` of the level, ``who`` the players
+        (whose dice), ``gap`` the noise they need to pass before any failure, ``g >= 0`` their
+        learning rate and ``allowed`` their attempts allowed. Attempt ``k`` passes when
+        ``noise_k + g * float32(k) > gap`` (float32 throughout): the skill has grown by ``g``
+        per failure. A block of attempts ``k_b .. k_b + K - 1`` is skipped for players with
+        ``top + g * float32(k_b + K - 1) > gap`` false, ``top`` their largest noise in it:
+        rounding is monotone, so that bound is at least every attempt's ``noise_k + g k``.
         Returns whether each passed and its attempts (the passing attempt's number, or
         ``allowed`` for a player who failed out).
         """
         K = min(self.first_block, int(allowed.max()))
         noise, top = first_block
         first_pass = np.full(who.size, K)  # attempt index of the first pass in block 0 (K: none)
-        may = np.flatnonzero(top[who] > gap)  # the others fail attempts 1 .. K-1
+        # top is the largest noise of attempts 1 .. first_block - 1 >= 1 .. K - 1.
+        may = np.flatnonzero(top[who] + g * np.float32(K - 1) > gap)  # the others fail them
         may_who, may_g, may_gap, may_allowed = who[may], g[may], gap[may], allowed[may]
         for k in range(K - 1, 0, -1):
-            ok = noise[k, may_who] - may_g * np.float32(k) > may_gap
+            ok = noise[k, may_who] + may_g * np.float32(k) > may_gap
             if may.size and k >= may_allowed.min():
                 ok &= k < may_allowed
             first_pass[may[ok]] = k
@@ -328,17 +333,17 @@ class PopulationSimulator:
         attempts = np.where(passed, first_pass + 1, np.minimum(K, allowed))
         # Later blocks, for those who failed the first block with attempts left (few).
         idx = np.flatnonzero(~passed & (allowed > K))
-        who, g, left = who[idx], g[idx], allowed[idx] - K
-        gap = (gap[idx] - g.astype(float) * K).astype(np.float32)
+        who, g, gap, left = who[idx], g[idx], gap[idx], allowed[idx] - K
         block, first = 1, K
         while idx.size:
             size = min(self.block_size(block), self.max_attempts - first)
             K = min(size, int(left.max()))  # attempts no one may make are not drawn
-            may, noise = self.dice.later_candidates(level, first, size, K, who, gap)
+            may, noise = self.dice.later_candidates(level, first, size, K, who, gap, g)
             used = np.minimum(K, left)  # for who fails every attempt of the block
             any_success = np.zeros(idx.size, dtype=bool)
             if may.size:
-                success = noise - g[may, None] * np.arange(K, dtype=np.float32) > gap[may, None]
+                k = np.arange(first, first + K, dtype=np.float32)
+                success = noise + g[may, None] * k > gap[may, None]
                 first_success = np.argmax(success, axis=1)
                 # A first success past the attempts allowed is a fail-out.
                 hit = success[np.arange(may.size), first_success] & (first_success < left[may])
@@ -348,9 +353,7 @@ class PopulationSimulator:
             passed[idx[any_success]] = True
             left = left - used
             go_on = ~any_success & (left > 0)
-            # Failures in this block raise the skill for the next block's attempts.
-            gap = (gap - g * used)[go_on].astype(np.float32)
-            idx, who, g, left = idx[go_on], who[go_on], g[go_on], left[go_on]
+            idx, who, g, gap, left = (a[go_on] for a in (idx, who, g, gap, left))
             first += K
             block += 1
         return passed, attempts
