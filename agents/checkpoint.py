@@ -20,6 +20,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from . import _extras  # noqa: F401  (first: without torch, one error naming the extra)
+
+# isort: split
 import torch
 
 from sbi_churn.errors import SbiChurnError

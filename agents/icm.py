@@ -14,6 +14,9 @@ same weights).
 
 from __future__ import annotations
 
+from . import _extras  # noqa: F401  (first: without torch, one error naming the extra)
+
+# isort: split
 import torch
 import torch.nn.functional as F
 from torch import nn

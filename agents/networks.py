@@ -9,6 +9,10 @@ taps hit a valid group or booster.
 from __future__ import annotations
 
 import numpy as np
+
+from . import _extras  # noqa: F401  (first: without torch, one error naming the extra)
+
+# isort: split
 import torch
 from torch import nn
 from torch.distributions import Categorical

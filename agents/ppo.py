@@ -19,6 +19,10 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
+
+from . import _extras  # noqa: F401  (first: without torch, one error naming the extra)
+
+# isort: split
 import torch
 from torch import nn
 

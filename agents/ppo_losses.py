@@ -6,6 +6,9 @@ they apply.
 
 from __future__ import annotations
 
+from . import _extras  # noqa: F401  (first: without torch, one error naming the extra)
+
+# isort: split
 import torch
 
 __all__ = ["clipped_policy_loss", "entropy_bonus", "gae", "value_loss"]

@@ -168,8 +168,10 @@ def test_a_command_without_its_extra_says_which_extra_to_install(args, extra, tm
         ("import sbi_churn.env", "game"),
         ("from sbi_churn.env.physics import FIDELITIES", "game"),
         ("from sbi_churn.agents.players import _policy; _policy('ckpt')", "agents"),
+        ("import sbi_churn.agents.ppo", "agents"),
+        ("from sbi_churn.agents.networks import ActorCritic", "agents"),
     ],
-    ids=["env", "env-submodule", "ppo-policy"],
+    ids=["env", "env-submodule", "ppo-policy", "ppo-module", "ppo-networks"],
 )
 def test_python_code_without_an_extra_ends_in_one_line_naming_it(code, extra, tmp_path):
     # What a script or notebook shows: the traceback's last line is the whole story.
