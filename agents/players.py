@@ -97,6 +97,30 @@ def _ladder() -> list:
     return ladder()
 
 
+def check_levels(spec: AgentSpec, levels: list[int]) -> None:
+    """Raise one :class:`SbiChurnError` naming the requested levels that do not exist.
+
+    The committed ladder has levels ``1 .. len(ladder)``; a ``levels_folder`` must hold
+    ``level_NNN.json`` for every level asked for. Checked before any run is played, so a typo
+    in ``--levels`` does not surface as a traceback from a worker.
+    """
+    if spec.game == "toy":
+        return
+    if spec.levels_folder is not None:
+        from pathlib import Path
+
+        folder = Path(spec.levels_folder)
+        missing = [lv for lv in levels if not (folder / f"level_{int(lv):03d}.json").is_file()]
+        where = f"{folder} has no level_NNN.json for"
+    else:
+        n = len(_ladder())
+        missing = [lv for lv in levels if not 1 <= lv <= n]
+        where = f"the committed ladder has levels 1-{n}, not"
+    if missing:
+        shown = ", ".join(str(lv) for lv in missing[:5]) + (" ..." if len(missing) > 5 else "")
+        raise SbiChurnError(f"levels: {where} {shown} ({len(missing)} of {len(levels)} asked for)")
+
+
 def make_game(spec: AgentSpec, level: int, seed: int, fidelity: str) -> Any:
     """The game of ``level`` with this agent's move budget."""
     if spec.game == "toy":

@@ -29,7 +29,7 @@ from sbi_churn.errors import SbiChurnError
 from sbi_churn.io import write_table
 from sbi_churn.tables import RUNS, validate_runs
 
-from .players import AgentSpec, play_run
+from .players import AgentSpec, check_levels, play_run
 
 __all__ = ["Chunk", "RunStore", "parse_levels", "play_chunk", "playtest", "run_seed"]
 
@@ -190,8 +190,9 @@ def playtest(
     Resumable: runs already under ``out``'s parts are skipped. ``chunk_size`` defaults to 5 runs
     for MCTS (slow runs: save often) and 50 otherwise.
     """
-    store = RunStore(out)
     levels = list(levels)
+    check_levels(spec, levels)
+    store = RunStore(out)
     if chunk_size is None:
         chunk_size = 5 if spec.name.startswith("mcts") else 50
     chunks = plan_chunks(levels, runs, chunk_size, store.done(spec.name))

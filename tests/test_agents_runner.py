@@ -37,6 +37,16 @@ def test_parse_levels_reads_ranges_and_lists():
         parse_levels("1-x")
 
 
+def test_levels_outside_the_ladder_are_refused_before_any_run(tmp_path):
+    pytest.importorskip("pymunk")
+    out = tmp_path / "runs.parquet"
+    with pytest.raises(SbiChurnError, match=r"levels 1-168, not 169, 170 \(2 of 4"):
+        playtest(AgentSpec("greedy"), [167, 168, 169, 170], 1, out, progress=False)
+    assert not out.exists() and not list(tmp_path.iterdir())
+    with pytest.raises(SbiChurnError, match=r"no level_NNN\.json for 2"):
+        playtest(AgentSpec("greedy", levels_folder=str(tmp_path)), [2], 1, out, progress=False)
+
+
 def test_agents_needing_a_policy_ask_for_a_checkpoint():
     with pytest.raises(AgentError, match="checkpoint"):
         AgentSpec("mcts-drl-myopic")
