@@ -61,7 +61,7 @@ def _coords_dims(predictor: Any) -> tuple[dict, dict]:
     coords = {
         "level": np.arange(1, n_levels + 1),
         "observed_level": np.asarray(predictor.observed_levels_, dtype=int),
-        "feature": [str(f) for f in predictor.feature_names_in_],
+        "feature": list(predictor.coefficient_names_),
     }
     dims = {name: ["level"] for name in (*_LEVEL_SITES, "pass_rate", "churn_rate")}
     dims.update(

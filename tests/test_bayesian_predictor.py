@@ -212,3 +212,32 @@ def test_bad_interval_is_refused(fitted):
     model, features, _, _ = fitted
     with pytest.raises(SbiChurnError, match="interval"):
         model.predict(features, interval=1.5)
+
+
+def test_position_trend_adds_the_standardised_slot_as_the_last_covariate(tmp_path):
+    from sbi_churn.model_store import load_model, save_model
+
+    features, human, _ = simulate_dataset(12, 2, seed=3, grid=TypeGrid(4, 6))
+    model = _small_model(
+        num_chains=1, num_warmup=20, num_samples=20, n_skill=4, max_failures=6, position_trend=True
+    ).fit(features, human)
+    assert model.coefficient_names_ == ["x1", "x2", "level position"]
+    assert model.samples_["difficulty_coef"].shape == (20, 3)
+    raw = features.drop(columns="level").to_numpy(dtype=float)
+    position = model._standardise(raw)[:, -1]
+    assert position.mean() == pytest.approx(0.0, abs=1e-12)
+    assert position.std() == pytest.approx(1.0)
+    # Appended levels continue the same line: the slot, standardised on the fitted sequence.
+    longer = model._standardise(np.vstack([raw, raw[:3]]))[:, -1]
+    np.testing.assert_allclose(longer[:12], position)
+    np.testing.assert_allclose(np.diff(longer), position[1] - position[0])
+    s = model.samples_
+    rebuilt = skill_scale(s["skill_sd"])[:, None] * (
+        s["difficulty_intercept"][:, None]
+        + s["difficulty_coef"] @ model._standardise(raw).T
+        + s["difficulty_sd"][:, None] * s["difficulty_eps"]
+    )
+    np.testing.assert_allclose(rebuilt, s["difficulty"], rtol=1e-4, atol=1e-4)
+    loaded = load_model(save_model(model, tmp_path / "model"))
+    assert loaded.coefficient_names_ == model.coefficient_names_
+    pd.testing.assert_frame_equal(loaded.predict(features), model.predict(features))

@@ -41,6 +41,13 @@ from ._posterior_report import (
     help="Probability of the predictive intervals.",
 )
 @click.option(
+    "--position-trend/--no-position-trend",
+    default=False,
+    show_default=True,
+    help="Also give the difficulty a linear trend in the level's position (see "
+    "BayesianPopulationPredictor); sbi-churn forecast uses it by default.",
+)
+@click.option(
     "--grid-skill",
     type=click.IntRange(min=2),
     default=16,
@@ -65,6 +72,7 @@ def fit(
     interval: float,
     target_accept: float,
     max_tree_depth: int,
+    position_trend: bool,
     grid_skill: int,
     grid_failures: int,
 ) -> None:
@@ -95,6 +103,7 @@ def fit(
         num_samples=draws,
         target_accept=target_accept,
         max_tree_depth=max_tree_depth,
+        position_trend=position_trend,
         n_skill=grid_skill,
         max_failures=grid_failures,
         seed=seed,

@@ -55,6 +55,13 @@ from ._options import nuts_options
 )
 @nuts_options(warmup=250, draws=250)
 @click.option(
+    "--position-trend/--no-position-trend",
+    default=True,
+    show_default=True,
+    help="Give the difficulty a linear trend in the level's position, so new levels continue "
+    "the drift of the ones before them (see BayesianPopulationPredictor).",
+)
+@click.option(
     "--compare",
     default="baseline,extended",
     show_default=True,
@@ -80,6 +87,7 @@ def forecast(
     seed,
     target_accept,
     max_tree_depth,
+    position_trend,
     compare,
     out,
 ) -> None:
@@ -138,6 +146,7 @@ def forecast(
         num_samples=draws,
         target_accept=target_accept,
         max_tree_depth=max_tree_depth,
+        position_trend=position_trend,
         seed=seed,
     )
     result = forecast_new_levels(
@@ -179,6 +188,7 @@ def forecast(
             f"{int(held.index.min())}-{int(held.index.max())} ({len(held)} with telemetry) "
             f"forecast as if new and checked against their held-back telemetry. "
             f"NUTS {chains} chains x ({warmup} warm-up + {draws} draws), seed {seed}; "
+            f"difficulty trend in level position {'on' if position_trend else 'off'}; "
             f"{interval:.0%} credible intervals. Wall time {wall:.0f} s.",
             "",
             "![forecast](forecast.png)",

@@ -17,6 +17,9 @@ Fitted state (scikit-learn style, trailing underscore):
     the standardisation of the features, from the fitted sequence;
 ``features_fit_``
     the fitted sequence's raw features ``(L, F)``, to recognise its levels in ``predict``;
+``coefficient_names_``
+    what each entry of ``difficulty_coef`` multiplies: the feature names, then
+    ``"level position"`` with ``position_trend``;
 ``observed_levels_``, ``observed_``
     levels with telemetry and their Human rows (``pass_rate``, ``churn_rate``, ``players``).
 
@@ -95,6 +98,14 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
     chain_method:
         ``"auto"`` (see :func:`choose_chain_method`), ``"parallel"``, ``"vectorized"`` or
         ``"sequential"``.
+    position_trend:
+        Add the level's position in the sequence as one more standardised covariate of the
+        difficulty, ``z_l = (l - (L + 1)/2) / sd(1..L)`` with ``L`` the fitted sequence's
+        length (its coefficient is the last entry of ``difficulty_coef``, prior Normal(0, 1)
+        like the others). Why: levels are designed in order, and what the features miss of a
+        level's difficulty drifts along the sequence; without the covariate a new level's
+        residual is centred on 0, with it on the trend of the levels before it. Position is
+        the slot, not the level: a level moved by :meth:`what_if` takes its new position.
     seed:
         Seed of the sampler and of the predictive draws.
     progress_bar:
@@ -112,6 +123,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         dense_mass: bool | str = "globals",
         max_tree_depth: int = 8,
         chain_method: str = "auto",
+        position_trend: bool = False,
         seed: int = 0,
         progress_bar: bool = False,
     ) -> None:
@@ -124,6 +136,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         self.dense_mass = dense_mass
         self.max_tree_depth = max_tree_depth
         self.chain_method = chain_method
+        self.position_trend = position_trend
         self.seed = seed
         self.progress_bar = progress_bar
 
@@ -141,6 +154,9 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         scale = raw.std(axis=0)
         self.feature_scale_ = np.where(scale > 0, scale, 1.0)
         self.features_fit_ = raw
+        self.coefficient_names_ = [str(f) for f in features.columns]
+        if self.position_trend:
+            self.coefficient_names_.append("level position")
         self.observed_ = _check_rates(human)
         self.observed_levels_ = self.observed_.index.to_numpy()
         self.model_kwargs_ = self._model_kwargs(self._standardise(raw))
@@ -186,7 +202,13 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         }
 
     def _standardise(self, raw: np.ndarray) -> np.ndarray:
-        return (raw - self.feature_mean_) / self.feature_scale_
+        """Standardised covariates ``(L, F)`` of a sequence, ``(L, F + 1)`` with the position."""
+        x = (raw - self.feature_mean_) / self.feature_scale_
+        if not self.position_trend:
+            return x
+        fitted = np.arange(1, len(self.features_fit_) + 1)
+        position = (np.arange(1, len(raw) + 1) - fitted.mean()) / max(float(fitted.std()), 1.0)
+        return np.column_stack([x, position])
 
     def log_likelihood(self) -> dict[str, np.ndarray]:
         """Pointwise log-likelihood of the telemetry, ``(n_chains, n_draws, n_obs)`` per site.
