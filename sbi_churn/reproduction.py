@@ -76,6 +76,8 @@ class ReproductionSettings:
     chains: int = 4
     warmup: int = 500
     draws: int = 500
+    target_accept: float = 0.85
+    max_tree_depth: int = 8
     grid_skill: int = 12
     grid_failures: int = 30
     extended_seeds: int = 5
@@ -193,6 +195,8 @@ def make_predictors(settings: ReproductionSettings) -> dict:
             num_chains=settings.chains,
             num_warmup=settings.warmup,
             num_samples=settings.draws,
+            target_accept=settings.target_accept,
+            max_tree_depth=settings.max_tree_depth,
             n_skill=settings.grid_skill,
             max_failures=settings.grid_failures,
             seed=settings.seed,
