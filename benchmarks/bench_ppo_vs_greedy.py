@@ -1,18 +1,20 @@
-"""PPO against the goal-greedy policy: pass rate per level band, same move budget.
+"""PPO against the goal-greedy policy: pass rate and moves-left ratio per level band, same budget.
 
 Issue 5 asks that the trained PPO checkpoint pass clearly more ladder levels within 4 x the
 human moves than the goal-greedy policy. Both Runs tables are played with ``sbi-churn
-playtest`` at 4 x the human move limit, full fidelity, 25 runs per level::
+playtest``, full fidelity, at the same move budget::
 
     sbi-churn playtest --agent ppo --checkpoint agents/checkpoints/ppo_ladder --runs 25 \\
-        --out sbi_churn/data/benchmark/runs_ppo.parquet          # committed
-    sbi-churn playtest --agent greedy --move-multiplier 4 --runs 25 \\
-        --out runs_greedy.parquet
+        --out sbi_churn/data/benchmark/runs_ppo.parquet          # committed, 4 x the moves
+    sbi-churn playtest --agent greedy --move-multiplier 4 --runs 10 \\
+        --out benchmarks/results/runs_greedy_x4.parquet          # committed
 
-and this script prints, per band of 28 levels (1-28, 29-56, ...) and overall: each agent's
-pass rate with its binomial standard error, the difference PPO - greedy with its standard
-error (runs are independent across agents), and how many levels each passes more often.
-Levels are weighted equally (every level has the same number of runs in both tables).
+(``--move-multiplier 1`` for both compares them at the human move limit, where the goal-greedy
+policy does not pass everything). This script prints, per band of 28 levels (1-28, 29-56, ...)
+and overall, for the pass rate and for the moves-left ratio (the share of the budget a passed
+run left unused, 0 for a failed run: how efficiently it passes): each agent's mean with its
+standard error, the difference PPO - greedy with its standard error (runs are independent across
+agents), and how many levels each does better on. Levels are weighted by their runs.
 
     python benchmarks/bench_ppo_vs_greedy.py --greedy runs_greedy.parquet [MORE.parquet ...] \\
         [--ppo sbi_churn/data/benchmark/runs_ppo.parquet] [--band 28]
@@ -31,19 +33,35 @@ from sbi_churn.io import read_runs
 AGENTS = ("ppo", "greedy")
 
 
-def per_level(runs: pd.DataFrame) -> pd.DataFrame:
-    """Pass rate and run count per level, ``(levels, [rate, n])``."""
-    g = runs.groupby("level")["passed"]
-    return pd.DataFrame({"rate": g.mean(), "n": g.size()})
+METRICS = {
+    "passed": "pass rate",
+    "moves_left_ratio": "moves-left ratio (moves left / move budget; 0 for a failed run)",
+}
 
 
-def compare(ppo: pd.DataFrame, greedy: pd.DataFrame, band: int) -> pd.DataFrame:
-    """One row per band (and ``all``): pass rates, their standard errors and the difference.
+def with_metrics(runs: pd.DataFrame) -> pd.DataFrame:
+    """``runs`` with ``moves_left_ratio``: the share of the budget a run left unused."""
+    left = (runs["move_budget"] - runs["moves_used"]) / runs["move_budget"]
+    return runs.assign(moves_left_ratio=left.where(runs["passed"], 0.0))
 
-    The standard error of a band's rate is ``sqrt(p (1 - p) / N)`` over its ``N`` runs; of the
+
+def per_level(runs: pd.DataFrame, metric: str) -> pd.DataFrame:
+    """Per level: the metric's mean, its sum of squares about the mean and the run count."""
+    g = runs.groupby("level")[metric]
+    mean = g.mean()
+    return pd.DataFrame({"rate": mean, "ss": g.var(ddof=0) * g.size(), "n": g.size()})
+
+
+def compare(ppo: pd.DataFrame, greedy: pd.DataFrame, band: int, metric="passed") -> pd.DataFrame:
+    """One row per band (and ``all``): each agent's mean of ``metric``, its standard error and
+    the difference.
+
+    A band's mean is over its ``N`` runs; its standard error ``sqrt(v / N)`` with ``v`` the
+    variance of the runs' values about their level's mean (for pass/fail runs this is the
+    binomial ``sqrt(p (1 - p) / N)`` within levels: levels are fixed, not sampled); of the
     difference, the two errors added in quadrature. ``levels_ppo_better`` /
-    ``levels_greedy_better``: levels where one agent's pass rate is strictly higher."""
-    a, b = per_level(ppo), per_level(greedy)
+    ``levels_greedy_better``: levels where one agent's mean is strictly higher."""
+    a, b = per_level(ppo, metric), per_level(greedy, metric)
     levels = a.index.intersection(b.index)
     if len(levels) == 0:
         raise SystemExit("the two Runs tables share no level")
@@ -59,7 +77,7 @@ def compare(ppo: pd.DataFrame, greedy: pd.DataFrame, band: int) -> pd.DataFrame:
             p = float((t.loc[lv, "rate"] * t.loc[lv, "n"]).sum() / n)
             row[f"{name}_pass"], row[f"{name}_se"], row[f"{name}_runs"] = (
                 p,
-                np.sqrt(p * (1 - p) / n),
+                float(np.sqrt(t.loc[lv, "ss"].sum() / n / n)),
                 int(n),
             )
         row["diff"] = row["ppo_pass"] - row["greedy_pass"]
@@ -88,18 +106,21 @@ def main() -> None:
     # Tables played in parts may overlap; a run's seed depends only on (level, agent, run), so
     # a run played twice is the same row twice.
     greedy = greedy.drop_duplicates(["agent", "level", "run"], ignore_index=True)
-    table = compare(ppo, greedy, args.band)
-    print(
-        f"pass rate per level band, PPO ({len(ppo)} runs, budget x{_budget(ppo)}) against "
-        f"goal-greedy ({len(greedy)} runs, budget x{_budget(greedy)}); +- one standard error"
-    )
-    print(f"{'band':>8s} {'ppo':>14s} {'greedy':>14s} {'ppo - greedy':>15s}  levels better")
-    for r in table.itertuples():
+    ppo, greedy = with_metrics(ppo), with_metrics(greedy)
+    for metric, label in METRICS.items():
+        table = compare(ppo, greedy, args.band, metric)
         print(
-            f"{r.band:>8s} {r.ppo_pass:7.3f} +-{r.ppo_se:5.3f} {r.greedy_pass:7.3f} +-"
-            f"{r.greedy_se:5.3f} {r.diff:+8.3f} +-{r.diff_se:5.3f}  ppo {r.levels_ppo_better:3d}"
-            f" / greedy {r.levels_greedy_better:3d} of {r.levels}"
+            f"{label} per level band, PPO ({len(ppo)} runs, budget x{_budget(ppo)}) against "
+            f"goal-greedy ({len(greedy)} runs, budget x{_budget(greedy)}); +- one standard error"
         )
+        print(f"{'band':>8s} {'ppo':>14s} {'greedy':>14s} {'ppo - greedy':>15s}  levels better")
+        for r in table.itertuples():
+            print(
+                f"{r.band:>8s} {r.ppo_pass:7.3f} +-{r.ppo_se:5.3f} {r.greedy_pass:7.3f} +-"
+                f"{r.greedy_se:5.3f} {r.diff:+8.3f} +-{r.diff_se:5.3f}  ppo "
+                f"{r.levels_ppo_better:3d} / greedy {r.levels_greedy_better:3d} of {r.levels}"
+            )
+        print()
 
 
 if __name__ == "__main__":
