@@ -26,7 +26,7 @@ from . import _extras  # noqa: F401  (first: without torch, one error naming the
 import torch
 from torch import nn
 
-from .checkpoint import build_agent, load_checkpoint, save_checkpoint
+from .checkpoint import CheckpointError, build_agent, load_checkpoint, save_checkpoint
 from .icm import ICM
 from .ppo_losses import clipped_policy_loss, entropy_bonus, gae, value_loss
 from .vec_env import EnvSpec, VecEnv
@@ -119,7 +119,15 @@ def train_ppo(
     optimizer = torch.optim.Adam(params, lr=config.learning_rate, eps=1e-5)
     global_step, update, episodes = 0, 0, 0
     if resume and (out / "model.pt").is_file():
-        _, state = load_checkpoint(out)
+        saved, state = load_checkpoint(out)
+        if saved.get("env") != meta["env"]:
+            # Resuming on another game (move budget, fidelity, observation) would splice two
+            # trainings into one curve and one checkpoint without a trace.
+            raise CheckpointError(
+                f"{out}: the checkpoint was trained on env {saved.get('env')}, this run asks "
+                f"for {meta['env']}; pass --fresh (train_ppo(resume=False)) to start over "
+                "there, or choose another --out"
+            )
         agent.load_state_dict(state["agent"])
         icm.load_state_dict(state["icm"])
         optimizer.load_state_dict(state["optimizer"])

@@ -10,7 +10,12 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from sbi_churn.agents.checkpoint import PPOPolicy, export_policy, load_checkpoint  # noqa: E402
+from sbi_churn.agents.checkpoint import (  # noqa: E402
+    CheckpointError,
+    PPOPolicy,
+    export_policy,
+    load_checkpoint,
+)
 from sbi_churn.agents.icm import ICM  # noqa: E402
 from sbi_churn.agents.networks import MaskedCategorical  # noqa: E402
 from sbi_churn.agents.ppo import PPOConfig, train_ppo  # noqa: E402
@@ -127,6 +132,17 @@ def test_training_writes_a_checkpoint_that_loads_with_weights_only_and_resumes(t
     assert state["global_step"] == 192 and state["update"] == 3
     curve = (out / "curve.csv").read_text().strip().splitlines()
     assert [line.split(",")[0] for line in curve[1:]] == ["1", "2", "3"]
+
+    # Resuming on another game (here another move budget) is refused, naming both.
+    with pytest.raises(CheckpointError, match=r"move_budget_multiplier.*--fresh"):
+        train_ppo(
+            PPOConfig(**{**TINY, "total_steps": 256}),
+            EnvSpec(game="toy", move_budget_multiplier=1.0),
+            [1, 2],
+            out,
+            progress=False,
+        )
+    assert load_checkpoint(out)[1]["update"] == 3  # untouched
 
     small = export_policy(out, tmp_path / "policy")
     assert set(load_checkpoint(small)[1]) == {"agent", "global_step", "update", "episodes"}

@@ -43,6 +43,15 @@ from ._options import fidelity_option, levels_folder_option
 @click.option("--buffer-size", type=click.IntRange(min=1), default=None)
 @click.option("--horizon", type=click.IntRange(min=1), default=None)
 @click.option("--minibatch-size", type=click.IntRange(min=1), default=None)
+@click.option(
+    "--move-multiplier",
+    type=click.FloatRange(min=0, min_open=True),
+    default=4.0,
+    show_default=True,
+    help="Move budget while training, as a multiple of the human limit (the paper: 4). On our "
+    "ladder even uniformly random taps pass nearly every level within 4 x the moves, so "
+    "1 gives the policy a pass/fail signal to learn from.",
+)
 @levels_folder_option()
 @fidelity_option(help="Physics fidelity of the training game.")
 @click.option("--seed", type=int, default=0, show_default=True)
@@ -59,6 +68,7 @@ def train(
     buffer_size,
     horizon,
     minibatch_size,
+    move_multiplier,
     levels_folder,
     fidelity,
     seed,
@@ -87,6 +97,11 @@ def train(
         torch_threads=threads,
         **{k: v for k, v in overrides.items() if v is not None},
     )
-    env = EnvSpec(obs_mode=obs_mode, fidelity=fidelity, levels_folder=levels_folder)
+    env = EnvSpec(
+        obs_mode=obs_mode,
+        fidelity=fidelity,
+        move_budget_multiplier=move_multiplier,
+        levels_folder=levels_folder,
+    )
     path = train_ppo(config, env, parse_levels(levels), out, resume=not fresh)
     click.echo(f"{path}: checkpoint written (curve in {path / 'curve.png'}).")
