@@ -70,6 +70,8 @@ def build_agent(meta: dict) -> ActorCritic:
         meta["n_actions"],
         hidden=meta["config"]["hidden"],
         obs_mode=meta["env"]["obs_mode"],
+        # Checkpoints made before the spatial head existed have the dense one.
+        policy_head=meta["config"].get("policy_head", "dense"),
     )
 
 

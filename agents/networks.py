@@ -8,6 +8,8 @@ taps hit a valid group or booster.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from . import _extras  # noqa: F401  (first: without torch, one error naming the extra)
@@ -17,7 +19,15 @@ import torch
 from torch import nn
 from torch.distributions import Categorical
 
-__all__ = ["ActorCritic", "Encoder", "MaskedCategorical", "NumpyPolicyHead", "masked_logits"]
+__all__ = [
+    "POLICY_HEADS",
+    "ActorCritic",
+    "Encoder",
+    "MaskedCategorical",
+    "NumpyPolicyHead",
+    "SpatialPolicy",
+    "masked_logits",
+]
 
 #: Logit given to masked actions: finite, so entropies and log-probabilities stay NaN-free,
 #: and low enough that ``exp`` underflows to exactly 0 in float32.
@@ -89,8 +99,59 @@ class Encoder(nn.Module):
         return self.project(torch.cat([self.cnn(x), vector.float()], dim=1))
 
 
+class SpatialPolicy(nn.Module):
+    """Tap logits from the compact grid, one per grid cell, shared by the cell's taps.
+
+    The goal vector is broadcast over the grid as extra input channels, then three 3 x 3
+    convolutions (32 channels, ReLU; a 7 x 7 receptive field, enough to see a group and its
+    neighbours) and a 1 x 1 convolution give one logit per cell; tap ``(r, c)`` of the
+    ``T x T`` taps takes the logit of cell ``(r // f, c // f)``, ``f = T / grid`` (the compact
+    grid covers the playfield as the taps do). A dense head from a pooled encoding has to
+    learn each of the 1 024 taps' meaning by itself; this one learns what makes a good tap
+    once and applies it everywhere (the spatial action heads of grid games, e.g. Vinyals et
+    al. 2017's StarCraft II agents).
+    """
+
+    def __init__(
+        self, image_shape: tuple[int, int, int], vector_dim: int, n_actions: int, width: int = 32
+    ) -> None:
+        super().__init__()
+        c, h, w = image_shape
+        taps = math.isqrt(n_actions)
+        if taps * taps != n_actions or taps % h or taps % w or taps // h != taps // w:
+            raise ValueError(
+                f"a spatial policy head needs square taps that are a multiple of the grid; "
+                f"got {n_actions} actions over a {h} x {w} grid"
+            )
+        self.factor = taps // h
+        self.trunk = nn.Sequential(
+            _layer(nn.Conv2d(c + vector_dim, width, 3, padding=1)),
+            nn.ReLU(),
+            _layer(nn.Conv2d(width, width, 3, padding=1)),
+            nn.ReLU(),
+            _layer(nn.Conv2d(width, width, 3, padding=1)),
+            nn.ReLU(),
+        )
+        self.out = _layer(nn.Conv2d(width, 1, 1), gain=0.01)  # near-uniform at the start
+
+    def forward(self, image: torch.Tensor, vector: torch.Tensor) -> torch.Tensor:
+        x = image.float()
+        v = vector.float()[:, :, None, None].expand(-1, -1, *x.shape[2:])
+        cells = self.out(self.trunk(torch.cat([x, v], dim=1)))[:, 0]  # (B, h, w)
+        f = self.factor
+        taps = cells.repeat_interleave(f, dim=1).repeat_interleave(f, dim=2)
+        return taps.reshape(taps.shape[0], -1)
+
+
+#: Policy heads: ``dense`` (a linear layer from the encoder's features, the first design and
+#: what the RGB view uses) and ``spatial`` (:class:`SpatialPolicy`, compact view only).
+POLICY_HEADS = ("dense", "spatial")
+
+
 class ActorCritic(nn.Module):
-    """Shared encoder, a policy head of ``n_actions`` logits and a value head."""
+    """Shared encoder with a value head, and a policy head of ``n_actions`` logits: linear on
+    the encoder's features (``policy_head="dense"``) or :class:`SpatialPolicy` on the grid
+    (``"spatial"``, compact observations)."""
 
     def __init__(
         self,
@@ -99,16 +160,26 @@ class ActorCritic(nn.Module):
         n_actions: int,
         hidden: int = 256,
         obs_mode: str = "compact",
+        policy_head: str = "dense",
     ) -> None:
         super().__init__()
+        if policy_head not in POLICY_HEADS:
+            raise ValueError(f"policy_head is {policy_head!r}; expected one of {POLICY_HEADS}")
+        if policy_head == "spatial" and obs_mode != "compact":
+            raise ValueError("the spatial policy head reads the compact grid (obs_mode='compact')")
+        self.policy_head = policy_head
         self.encoder = Encoder(image_shape, vector_dim, hidden, obs_mode)
-        self.policy = _layer(nn.Linear(hidden, n_actions), gain=0.01)
+        if policy_head == "spatial":
+            self.policy = SpatialPolicy(image_shape, vector_dim, n_actions)
+        else:
+            self.policy = _layer(nn.Linear(hidden, n_actions), gain=0.01)
         self.value = _layer(nn.Linear(hidden, 1), gain=1.0)
 
     def forward(self, image: torch.Tensor, vector: torch.Tensor):
         """``(logits (B, n_actions), value (B,))``."""
         z = self.encoder(image, vector)
-        return self.policy(z), self.value(z).squeeze(-1)
+        logits = self.policy(image, vector) if self.policy_head == "spatial" else self.policy(z)
+        return logits, self.value(z).squeeze(-1)
 
     def act(self, image, vector, mask, action: torch.Tensor | None = None):
         """Sample (or score) actions: ``(action, log_prob, entropy, value)``, each ``(B,)``."""
@@ -173,12 +244,24 @@ class NumpyPolicyHead:
     """
 
     def __init__(self, agent: ActorCritic) -> None:
+        def arr(t: torch.Tensor) -> np.ndarray:
+            return np.ascontiguousarray(t.detach().cpu().numpy(), dtype=np.float32)
+
+        self.spatial = agent.policy_head == "spatial"
+        if self.spatial:  # SpatialPolicy: the trunk's convolutions, then a 1 x 1 one
+            head = agent.policy
+            self.convs = [
+                _Conv(arr(m.weight), arr(m.bias), int(m.stride[0]), int(m.padding[0]))
+                for m in head.trunk
+                if isinstance(m, nn.Conv2d)
+            ]
+            self.out_weight = arr(head.out.weight)[:, :, 0, 0]  # (1, width)
+            self.out_bias = arr(head.out.bias)
+            self.factor = head.factor
+            return
         enc = agent.encoder
         convs = [m for m in enc.cnn if isinstance(m, nn.Conv2d)]
         lin = enc.project[0]
-
-        def arr(t: torch.Tensor) -> np.ndarray:
-            return np.ascontiguousarray(t.detach().cpu().numpy(), dtype=np.float32)
 
         self.convs = [
             _Conv(arr(m.weight), arr(m.bias), int(m.stride[0]), int(m.padding[0])) for m in convs
@@ -197,6 +280,8 @@ class NumpyPolicyHead:
     def __call__(self, image: np.ndarray, vector: np.ndarray) -> np.ndarray:
         """Logits ``(n_actions,)`` float32 of one observation (``image`` as the environment
         gives it, ``vector`` ``(D,)``)."""
+        if self.spatial:
+            return self._spatial(image, vector)
         x = np.asarray(image)
         x = x.transpose(2, 0, 1) if self.channels_last else x
         if x.dtype != np.float32:  # the compact grid already is (astype would copy it)
@@ -212,3 +297,14 @@ class NumpyPolicyHead:
         out = self.policy_weight @ z
         out += self.policy_bias
         return out
+
+    def _spatial(self, image: np.ndarray, vector: np.ndarray) -> np.ndarray:
+        grid = np.asarray(image, dtype=np.float32)
+        v = np.asarray(vector, dtype=np.float32)
+        x = np.concatenate([grid, np.broadcast_to(v[:, None, None], (len(v), *grid.shape[1:]))])
+        for conv in self.convs:
+            x = conv(x)
+        cells = (self.out_weight @ x.reshape(x.shape[0], -1) + self.out_bias[:, None])[0]
+        f = self.factor
+        cells = cells.reshape(grid.shape[1:])
+        return np.repeat(np.repeat(cells, f, axis=0), f, axis=1).reshape(-1)

@@ -150,13 +150,29 @@ def observe(spec: AgentSpec, game: Any, obs_mode: str) -> dict:
 
 
 @lru_cache(maxsize=4)
-def _policy(folder: str):
+def _policy(folder: str, game: str = "blast"):
     from sbi_churn.errors import require
 
     require("torch", "agents", "The PPO policy")  # names the extra, not just the module
-    from .checkpoint import PPOPolicy
+    from .checkpoint import CheckpointError, PPOPolicy
 
-    return PPOPolicy(folder)
+    policy = PPOPolicy(folder)
+    if game == "blast":
+        from sbi_churn.env.render import COMPACT_CHANNELS, COMPACT_GRID, VECTOR_SIZE
+
+        meta = policy.meta
+        image = (COMPACT_CHANNELS, COMPACT_GRID, COMPACT_GRID)
+        wanted = (list(image) if policy.obs_mode == "compact" else [84, 84, 3], VECTOR_SIZE)
+        if (meta["image_shape"], meta["vector_dim"]) != wanted:
+            # A policy of an older observation layout would read the board wrongly, or fail
+            # deep inside torch with a shape error.
+            raise CheckpointError(
+                f"{folder}: the policy was trained on observations of shape "
+                f"{tuple(meta['image_shape'])} + vector {meta['vector_dim']}; the game now "
+                f"gives {tuple(wanted[0])} + vector {wanted[1]} (an older layout). Retrain it "
+                "with `sbi-churn train-ppo` or use agents/checkpoints/ppo_ladder"
+            )
+    return policy
 
 
 def one_blas_thread() -> None:
@@ -185,7 +201,7 @@ def drl_rollout_policy(spec: AgentSpec):
     its nearest item is a target (rejection sampling: accepted taps follow the masked
     softmax exactly). A trained policy puts ~40 % of its mass on valid taps (15 % at worst
     over 170 ladder states), so ~2.5 draws a move; after ``_MAX_DRAWS`` the mask is built."""
-    policy = _policy(spec.checkpoint)  # first: it says which extra brings torch
+    policy = _policy(spec.checkpoint, spec.game)  # first: it says which extra brings torch
     from .networks import NumpyPolicyHead
 
     head = NumpyPolicyHead(policy.agent)
@@ -257,7 +273,7 @@ def play_run(spec: AgentSpec, level: int, seed: int) -> dict:
     else:
         agent_rng = np.random.default_rng(agent_seed)
         if spec.name == "ppo":
-            policy = _policy(spec.checkpoint)
+            policy = _policy(spec.checkpoint, spec.game)
             choose = lambda g, r: policy.act(  # noqa: E731
                 observe(spec, g, policy.obs_mode), g.action_mask(), r
             )

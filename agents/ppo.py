@@ -56,6 +56,7 @@ class PPOConfig:
     icm_forward_weight: float = 0.2  # Pathak et al. beta
     icm_feature_dim: int = 64  # ours
     hidden: int = 256  # ours: encoder width
+    policy_head: str = "auto"  # ours: "spatial" on the compact grid, "dense" on RGB (networks.py)
     torch_threads: int = 1  # 2 shared cores: one for torch, the rest for env workers
     n_workers: int = 0  # env subprocesses (0: step the envs in this process)
     seed: int = 0
@@ -96,8 +97,11 @@ def train_ppo(
         obs["vector"].shape[1],
         mask.shape[1],
     )
+    head = config.policy_head
+    if head == "auto":
+        head = "spatial" if env.obs_mode == "compact" and env.game == "blast" else "dense"
     meta = {
-        "config": asdict(config),
+        "config": {**asdict(config), "policy_head": head},
         "env": env.to_dict(),
         "levels": [lv if isinstance(lv, int) else str(getattr(lv, "name", lv)) for lv in levels],
         "image_shape": list(image_shape),
@@ -372,8 +376,11 @@ def untrained_checkpoint(
     probe = env.make(level, 0)
     obs, info = probe.reset(seed=0)
     image_shape, vector_dim = np.asarray(obs["image"]).shape, np.asarray(obs["vector"]).shape[0]
+    head = config.policy_head
+    if head == "auto":
+        head = "spatial" if env.obs_mode == "compact" and env.game == "blast" else "dense"
     meta = {
-        "config": asdict(config),
+        "config": {**asdict(config), "policy_head": head},
         "env": env.to_dict(),
         "levels": [],
         "image_shape": list(image_shape),

@@ -18,7 +18,7 @@ actions and the item each acts on), ``resolve_tap(a)``, ``tap_items()``, ``tap_i
 planner may switch one game object between fidelities; snapshots are fidelity-free and carry
 the labels and masks already computed, ``GameSnapshot.derived``). ``BlastPuzzleEnv`` also takes
 ``render_size`` (the people's frame, default 480 px). In compact mode ``image`` is
-``Box(0, 1, (11, 16, 16), float32)``, channels first; ``vector`` is ``Box(0, 1, (12,))``.
+``Box(0, 1, (12, 16, 16), float32)``, channels first; ``vector`` is ``Box(0, 1, (20,))``.
 ``generate_ladder``'s ``seed`` defaults to the committed ladder's ``LADDER_SEED``.
 
 Planning fidelity (:data:`.physics.FIDELITIES`): the same game with 3 physics steps of 1/20 s

@@ -45,11 +45,12 @@ class BlastPuzzleEnv(gym.Env):
 
     ## Observation space
     ``Dict(image, vector)``. ``obs_mode="rgb"``: ``image`` is ``Box(0, 255, (84, 84, 3),
-    uint8)``, the board as drawn. ``obs_mode="compact"``: ``image`` is ``Box(0, 1, (11, 16,
+    uint8)``, the board as drawn. ``obs_mode="compact"``: ``image`` is ``Box(0, 1, (12, 16,
     16), float32)``, occupancy channels first (6 colours, rocket, bomb, colour bomb, crate hit
-    points / 3, balloon; see :func:`~sbi_churn.env.render.compact_grid`). ``vector`` is
-    ``Box(0, 1, (12,), float32)``: moves left, goals left, ...
-    (:func:`~sbi_churn.env.render.vector`).
+    points / 3, balloon, and the items the open goals still want; see
+    :func:`~sbi_churn.env.render.compact_grid`). ``vector`` is ``Box(0, 1, (20,), float32)``:
+    moves left, goals left, ..., and what the goal panel shows: bubbles wanted per colour, crate
+    and balloon goals open (:func:`~sbi_churn.env.render.vector`).
 
     ## Rewards
     :class:`~sbi_churn.env.game.RewardWeights`: a small penalty per move, goal progress,

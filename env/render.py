@@ -31,9 +31,12 @@ CRATE_RGB = np.array([(150, 105, 60), (120, 80, 40), (90, 55, 25)], dtype=np.uin
 BOOSTER_RGB = {fx.ROCKET: (235, 235, 235), fx.BOMB: (20, 20, 20), fx.COLOR_BOMB: (255, 255, 255)}
 COMPACT_GRID = 16
 #: Compact channels: 6 bubble colours (balloons 0.5), rocket, bomb, colour bomb, crate hp / 3,
-#: balloon.
-COMPACT_CHANNELS = 11
-VECTOR_SIZE = 12
+#: balloon, goal (1 where the item is one an open goal still wants).
+COMPACT_CHANNELS = 12
+#: Vector: moves left, budget, 4 goal slots' units left, 4 in-use flags, share cleared, booster
+#: on board (12), then what the goals still want: per colour of the level (6), crates, balloons.
+VECTOR_SIZE = 20
+_MAX_COLORS = 6
 
 
 @lru_cache(maxsize=64)
@@ -204,18 +207,21 @@ _COMPACT_VALUE = np.array([1.0, 0.5, -1.0, 1.0, 1.0, 1.0])
 def compact_grid(game) -> np.ndarray:
     """Occupancy channels ``(COMPACT_CHANNELS, 16, 16)`` float32 in [0, 1], channels first.
 
-    Each item marks the grid cell holding its centre (the playfield scaled into the grid like
-    the image); channel values as in :data:`COMPACT_CHANNELS`. Items are written in index
-    order, so where two share a cell and channel the later one's value stays.
+    Each item marks the grid cell holding its centre, the playfield stretched over the grid as
+    the 32 x 32 taps are (so tap ``(r, c)`` falls in cell ``(r // 2, c // 2)``, whatever the
+    level's shape: a policy can give each cell's taps a logit of their own); channel values
+    as in :data:`COMPACT_CHANNELS`. Items are written in index order, so where two share a
+    cell and channel the later one's value stays. The last channel
+    is the goal panel laid on the board: 1 where the item counts towards a goal still open (a
+    bubble of a colour still wanted, a crate or a balloon while their goal is open), which is
+    what a person reads off the panel before choosing a tap.
     """
     G = COMPACT_GRID
     W, H = game.width, game.height
-    scale = G / max(W, H)
-    ox, oy = (G - W * scale) / 2, (G - H * scale) / 2
     grid = np.zeros(COMPACT_CHANNELS * G * G, dtype=np.float32)
     pos, kind = game.pos, game.kind
-    col = np.floor(ox + pos[:, 0] * scale).astype(np.int64)
-    row = np.floor(oy + (H - pos[:, 1]) * scale).astype(np.int64)
+    col = np.floor(pos[:, 0] * (G / W)).astype(np.int64)
+    row = np.floor((H - pos[:, 1]) * (G / H)).astype(np.int64)
     # Viewed unsigned, a negative index is huge: one comparison per bound instead of two.
     ok = (row.view(np.uint64) < G) & (col.view(np.uint64) < G)
     channel = _COMPACT_CHANNEL[kind]
@@ -230,14 +236,33 @@ def compact_grid(game) -> np.ndarray:
     balloon = ok & (kind == fx.BALLOON)
     if balloon.any():
         grid[10 * G * G + cell[balloon]] = 1.0
+    wanted = _wanted_items(game) & ok
+    grid[11 * G * G + cell[wanted]] = 1.0
     return grid.reshape(COMPACT_CHANNELS, G, G)
 
 
+def _wanted_items(game) -> np.ndarray:
+    """``(n_items,)`` bool: the items an open goal still wants (see :func:`compact_grid`)."""
+    demand = game.goal_demand()
+    kind = game.kind
+    bubble = kind == fx.BUBBLE
+    wanted = np.zeros(len(kind), dtype=bool)
+    if bubble.any():
+        wanted[bubble] = demand.bubbles_by_color[game.color[bubble]] > 0
+    if demand.crates:
+        wanted |= kind == fx.CRATE
+    if demand.balloons:
+        wanted |= kind == fx.BALLOON
+    return wanted
+
+
 def vector(game) -> np.ndarray:
-    """The numeric state ``(12,)`` float32 in [0, 1]: moves left / budget, budget / 200
+    """The numeric state ``(20,)`` float32 in [0, 1]: moves left / budget, budget / 200
     (capped), then per goal slot (4) goal units left / required, then the 4 slots' in-use
     flags, then the level's share of goal units cleared, then whether a booster is on the
-    board."""
+    board; then the goal panel's content: per colour of the level (6 slots, in the level's
+    colour order) the bubbles still wanted / the level's goal units, and whether a crate goal
+    and a balloon goal are still open."""
     v = np.zeros(VECTOR_SIZE, dtype=np.float32)
     v[0] = game.moves_left / game.move_budget
     v[1] = min(game.move_budget, 200) / 200
@@ -246,4 +271,9 @@ def vector(game) -> np.ndarray:
     v[6 : 6 + n] = 1.0
     v[10] = game.goals_cleared / game.goals_required
     v[11] = float((game.kind >= fx.ROCKET).any())
+    demand = game.goal_demand()
+    wanted = demand.bubbles_by_color[:_MAX_COLORS]
+    v[12 : 12 + len(wanted)] = np.minimum(wanted / game.goals_required, 1.0)
+    v[18] = float(demand.crates)
+    v[19] = float(demand.balloons)
     return v

@@ -136,14 +136,18 @@ def test_drl_variants_sample_rollouts_from_a_ppo_policy(tmp_path):
     assert row["moves_used"] >= 1
 
 
-@pytest.mark.parametrize("obs_mode", ["compact", "rgb"])
-def test_numpy_policy_head_gives_torchs_logits(obs_mode):
+@pytest.mark.parametrize(
+    ("obs_mode", "policy_head"), [("compact", "dense"), ("compact", "spatial"), ("rgb", "dense")]
+)
+def test_numpy_policy_head_gives_torchs_logits(obs_mode, policy_head):
     torch = pytest.importorskip("torch")
     from sbi_churn.agents.networks import ActorCritic, NumpyPolicyHead
 
-    shape = (11, 16, 16) if obs_mode == "compact" else (84, 84, 3)
+    shape = (12, 16, 16) if obs_mode == "compact" else (84, 84, 3)
     torch.manual_seed(0)
-    agent = ActorCritic(shape, 12, 1024, hidden=32, obs_mode=obs_mode).eval()
+    agent = ActorCritic(
+        shape, 20, 1024, hidden=32, obs_mode=obs_mode, policy_head=policy_head
+    ).eval()
     for p in agent.parameters():  # orthogonal init leaves biases 0 and the head tiny
         p.data.normal_(0.0, 0.3)
     rng = np.random.default_rng(0)
@@ -151,7 +155,7 @@ def test_numpy_policy_head_gives_torchs_logits(obs_mode):
         image = rng.random(shape).astype(np.float32)
     else:
         image = rng.integers(0, 256, shape).astype(np.uint8)
-    vector = rng.random(12).astype(np.float32)
+    vector = rng.random(20).astype(np.float32)
     head = NumpyPolicyHead(agent)
     with torch.no_grad():
         expected = agent(torch.as_tensor(image)[None], torch.as_tensor(vector)[None])[0][0]

@@ -17,18 +17,26 @@ from sbi_churn.env.render import COMPACT_CHANNELS, COMPACT_GRID, compact_grid
 def _plain_compact_grid(game) -> np.ndarray:
     """The compact grid by its definition: channel and value chosen per item kind."""
     G = COMPACT_GRID
-    scale = G / max(game.width, game.height)
-    ox, oy = (G - game.width * scale) / 2, (G - game.height * scale) / 2
     grid = np.zeros((COMPACT_CHANNELS, G, G), dtype=np.float32)
     pos, kind = game.pos, game.kind
-    col = np.floor(ox + pos[:, 0] * scale).astype(np.int64)
-    row = np.floor(oy + (game.height - pos[:, 1]) * scale).astype(np.int64)
+    col = np.floor(pos[:, 0] / game.width * G).astype(np.int64)
+    row = np.floor((game.height - pos[:, 1]) / game.height * G).astype(np.int64)
     ok = (row >= 0) & (row < G) & (col >= 0) & (col < G)
     channel = np.where(kind == fx.CRATE, 9, np.where(kind >= fx.ROCKET, kind + 3, game.color))
     value = np.where(kind == fx.CRATE, game.hp / 3.0, np.where(kind == fx.BALLOON, 0.5, 1.0))
     grid[channel[ok], row[ok], col[ok]] = value[ok]
     balloon = ok & (kind == fx.BALLOON)
     grid[10, row[balloon], col[balloon]] = 1.0
+    demand = game.goal_demand()
+    for i in np.flatnonzero(ok):  # the goal channel item by item, from the goal panel
+        if kind[i] == fx.BUBBLE:
+            wanted = demand.bubbles_by_color[game.color[i]] > 0
+        else:
+            wanted = (kind[i] == fx.CRATE and demand.crates) or (
+                kind[i] == fx.BALLOON and demand.balloons
+            )
+        if wanted:
+            grid[11, row[i], col[i]] = 1.0
     return grid
 
 
@@ -74,3 +82,28 @@ def test_compact_grid_matches_its_plain_definition_along_random_play():
             assert got.tobytes() == _plain_compact_grid(game).tobytes()
             game.step(random_policy(game, rng))
     assert {fx.BUBBLE, fx.BALLOON, fx.CRATE, fx.ROCKET} <= kinds_seen
+
+
+def test_each_tap_falls_in_the_compact_cell_of_its_grid_square():
+    # The spatial policy head gives tap (r, c) the logit of cell (r // 2, c // 2): the compact
+    # grid and the taps must cover the playfield the same way, for every level shape. One
+    # bubble placed on each of the game's own tap points must land in that cell.
+    from types import SimpleNamespace
+
+    from sbi_churn.env.game import GRID, GoalDemand
+
+    for level in (1, 60, 140):
+        game = BlastGame(ladder()[level - 1], seed=0)
+        demand = GoalDemand(np.zeros(len(game.level.colors), dtype=np.int64), False, False)
+        for a in range(0, GRID * GRID, 7):
+            one = SimpleNamespace(
+                width=game.width,
+                height=game.height,
+                pos=game.tap_points[a : a + 1],
+                kind=np.array([fx.BUBBLE]),
+                color=np.array([0]),
+                hp=np.zeros(1),
+                goal_demand=lambda demand=demand: demand,
+            )
+            cells = np.argwhere(compact_grid(one)[0] > 0)
+            assert cells.tolist() == [[(a // GRID) // 2, (a % GRID) // 2]], (level, a)

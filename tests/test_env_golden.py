@@ -49,9 +49,11 @@ GOLDEN = {
     (168, 5, "random"): "ff2cb8bcb9c8fb38fd28b128b30cd16099031944736a0b13ecf3400018929ce2",
     (120, 6, "any_tap"): "e51e0920d3cba4e2b83f523d8017a4a906333aa0c3414d5403316e28ff38b422",
 }
-#: Observations along one trajectory: (level, seed, policy) -> fingerprint.
+#: Observations along one trajectory: (level, seed, policy) -> fingerprint. Re-recorded on
+#: 2026-12-17 when the observation gained the goal panel (the compact grid's goal channel,
+#: stretched over the playfield as the taps are, and the vector's wanted colours).
 GOLDEN_OBS = {
-    (60, 7, "goal_greedy"): "bc0234b217bf07953d365e18e620dfbcd646dc11ba4a8d8552138859bf498ad9"
+    (60, 7, "goal_greedy"): "c80f203322cee43507aea845b00966d785f641eabe453aa82b70c3d74ad53de3"
 }
 
 

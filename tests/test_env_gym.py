@@ -30,7 +30,7 @@ def test_masks_budget_and_final_info_follow_the_paper():
     env = BlastPuzzleEnv(level=ladder(5)[4], obs_mode="compact", move_budget_multiplier=4.0)
     assert env.game.move_budget == 4 * env.level.move_limit
     obs, info = env.reset(seed=1)
-    assert obs["image"].shape == (11, 16, 16) and obs["vector"].shape == (12,)
+    assert obs["image"].shape == (12, 16, 16) and obs["vector"].shape == (20,)
     assert np.array_equal(info["action_mask"], env.action_masks())
     rng = np.random.default_rng(0)
     terminated = False
@@ -67,7 +67,7 @@ def test_the_env_runs_in_an_async_vector_env():
     )
     try:
         obs, infos = envs.reset(seed=[0, 1])
-        assert obs["image"].shape == (2, 11, 16, 16)
+        assert obs["image"].shape == (2, 12, 16, 16)
         for _ in range(3):
             masks = infos["action_mask"]
             actions = np.array([np.flatnonzero(m)[0] for m in masks])

@@ -31,12 +31,27 @@ def test_frames_and_the_compact_grid_show_every_visible_item():
     assert big.shape == (300, 300, 3)
     assert len(np.unique(small.reshape(-1, 3), axis=0)) >= len(game.level.colors) + 2
     grid = compact_grid(game)
-    assert grid.shape == (11, 16, 16) and grid.dtype == np.float32
+    assert grid.shape == (12, 16, 16) and grid.dtype == np.float32
     assert 0.0 <= grid.min() and grid.max() <= 1.0
     crates = int((game.kind == fx.CRATE).sum())
     assert (grid[9] > 0).sum() <= crates
     v = vector(game)
-    assert v.shape == (12,) and v[0] == 1.0 and v[10] == 0.0
+    assert v.shape == (20,) and v[0] == 1.0 and v[10] == 0.0
+
+
+def test_the_observation_shows_what_the_goals_still_want():
+    # Without it a policy sees the board and how many goal units are left, not which colour
+    # or obstacle they are (the goal panel a person reads).
+    for level in (5, 30, 100):
+        game = BlastGame(ladder()[level - 1], seed=0)
+        demand = game.goal_demand()
+        grid, v = compact_grid(game), vector(game)
+        goal_cells = grid[11] > 0
+        assert goal_cells.any() and not (goal_cells & (grid[:11].sum(axis=0) == 0)).any()
+        wanted = demand.bubbles_by_color / game.goals_required
+        assert np.allclose(v[12 : 12 + len(wanted)], np.minimum(wanted, 1.0))
+        assert not v[12 + len(wanted) : 18].any()
+        assert v[18] == demand.crates and v[19] == demand.balloons
 
 
 def test_the_small_frame_paints_each_bubble_in_its_colour_at_its_centre():

@@ -52,6 +52,14 @@ from ._options import fidelity_option, levels_folder_option
     "ladder even uniformly random taps pass nearly every level within 4 x the moves, so "
     "1 gives the policy a pass/fail signal to learn from.",
 )
+@click.option(
+    "--policy-head",
+    type=click.Choice(["auto", "dense", "spatial"]),
+    default="auto",
+    show_default=True,
+    help="Tap logits from the grid cell by cell (spatial; auto picks it for the compact "
+    "view) or from a dense layer on the encoder's features (dense; the RGB view's).",
+)
 @levels_folder_option()
 @fidelity_option(help="Physics fidelity of the training game.")
 @click.option("--seed", type=int, default=0, show_default=True)
@@ -69,6 +77,7 @@ def train(
     horizon,
     minibatch_size,
     move_multiplier,
+    policy_head,
     levels_folder,
     fidelity,
     seed,
@@ -95,6 +104,7 @@ def train(
         n_workers=workers,
         seed=seed,
         torch_threads=threads,
+        policy_head=policy_head,
         **{k: v for k, v in overrides.items() if v is not None},
     )
     env = EnvSpec(
