@@ -46,11 +46,11 @@ from ._options import fidelity_option, levels_folder_option
 @click.option(
     "--move-multiplier",
     type=click.FloatRange(min=0, min_open=True),
-    default=4.0,
+    default=1.0,
     show_default=True,
-    help="Move budget while training, as a multiple of the human limit (the paper: 4). On our "
-    "ladder even uniformly random taps pass nearly every level within 4 x the moves, so "
-    "1 gives the policy a pass/fail signal to learn from.",
+    help="Move budget while training, as a multiple of the human limit. The paper gave its "
+    "agent 4, but on our ladder uniformly random taps pass 99 % of runs within 4 x the moves, "
+    "which leaves no pass/fail signal to learn from; at 1 they pass 18 %.",
 )
 @click.option(
     "--policy-head",
