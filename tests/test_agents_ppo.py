@@ -181,3 +181,21 @@ def test_the_committed_ladder_policy_loads_and_taps_only_valid_targets():
         action = policy.act(observe(spec, game, policy.obs_mode), mask, rng)
         assert mask[action]
         game.step(action)
+
+
+def test_train_ppo_command_records_its_options_in_the_checkpoint(tmp_path):
+    pytest.importorskip("pymunk")
+    from click.testing import CliRunner
+
+    from sbi_churn.cli import main
+
+    out = tmp_path / "ckpt"
+    args = ["train-ppo", "--out", str(out), "--levels", "1", "--steps", "32"]
+    args += ["--buffer-size", "32", "--horizon", "16", "--minibatch-size", "16"]
+    args += ["--learning-rate", "0.001", "--fidelity", "planning"]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    meta = json.loads((out / "config.json").read_text())
+    assert meta["config"]["learning_rate"] == 0.001 and meta["config"]["policy_head"] == "spatial"
+    assert meta["env"]["move_budget_multiplier"] == 1.0  # the human limit, by default
+    assert meta["image_shape"] == [12, 16, 16] and meta["vector_dim"] == 20

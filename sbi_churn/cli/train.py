@@ -44,6 +44,12 @@ from ._options import fidelity_option, levels_folder_option
 @click.option("--horizon", type=click.IntRange(min=1), default=None)
 @click.option("--minibatch-size", type=click.IntRange(min=1), default=None)
 @click.option(
+    "--learning-rate",
+    type=click.FloatRange(min=0, min_open=True),
+    default=None,
+    help="Initial learning rate, decayed linearly to 0 (default: the paper's 3e-4).",
+)
+@click.option(
     "--move-multiplier",
     type=click.FloatRange(min=0, min_open=True),
     default=1.0,
@@ -76,6 +82,7 @@ def train(
     buffer_size,
     horizon,
     minibatch_size,
+    learning_rate,
     move_multiplier,
     policy_head,
     levels_folder,
@@ -99,6 +106,7 @@ def train(
         "buffer_size": buffer_size,
         "horizon": horizon,
         "minibatch_size": minibatch_size,
+        "learning_rate": learning_rate,
     }
     config = PPOConfig(
         n_workers=workers,
