@@ -172,7 +172,8 @@ def test_numpy_policy_head_gives_torchs_logits(obs_mode, policy_head):
 #: Both re-recorded with the crate fix (a blast removes only the crates it breaks).
 GOLDEN_DECISIONS = {
     "mcts-vanilla": "d3160188485b61c69f0850e69cedd16d9fd70cdb68e06ca582d7c6cd59e03e86",
-    "mcts-drl-myopic": "64b2442a64d282ad73a2dbb6672be2c5fa2f86e420d0493b06e985107a73afad",
+    # Re-recorded on 2026-12-17 with the retrained ladder policy (its rollouts changed).
+    "mcts-drl-myopic": "b16147b328af4f7f06f83823d6546a48849efb8b1c6994eb90c26b49ad5ade37",
 }
 
 
