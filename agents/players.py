@@ -158,11 +158,11 @@ def _policy(folder: str, game: str = "blast"):
 
     policy = PPOPolicy(folder)
     if game == "blast":
-        from sbi_churn.env.render import COMPACT_CHANNELS, COMPACT_GRID, VECTOR_SIZE
+        from sbi_churn.env.render import observation_shapes
 
         meta = policy.meta
-        image = (COMPACT_CHANNELS, COMPACT_GRID, COMPACT_GRID)
-        wanted = (list(image) if policy.obs_mode == "compact" else [84, 84, 3], VECTOR_SIZE)
+        image, vector_size = observation_shapes(policy.obs_mode)
+        wanted = (list(image), vector_size)
         if (meta["image_shape"], meta["vector_dim"]) != wanted:
             # A policy of an older observation layout would read the board wrongly, or fail
             # deep inside torch with a shape error.

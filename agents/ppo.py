@@ -77,6 +77,15 @@ def _tensors(obs: dict[str, np.ndarray]) -> tuple[torch.Tensor, torch.Tensor]:
     return torch.as_tensor(obs["image"]), torch.as_tensor(obs["vector"], dtype=torch.float32)
 
 
+def _config_record(config: PPOConfig, env: EnvSpec) -> dict:
+    """``config`` as a checkpoint records it, with ``policy_head="auto"`` resolved: the spatial
+    head on the blast game's compact grid, the dense one otherwise."""
+    head = config.policy_head
+    if head == "auto":
+        head = "spatial" if env.obs_mode == "compact" and env.game == "blast" else "dense"
+    return {**asdict(config), "policy_head": head}
+
+
 def train_ppo(
     config: PPOConfig,
     env: EnvSpec,
@@ -97,11 +106,8 @@ def train_ppo(
         obs["vector"].shape[1],
         mask.shape[1],
     )
-    head = config.policy_head
-    if head == "auto":
-        head = "spatial" if env.obs_mode == "compact" and env.game == "blast" else "dense"
     meta = {
-        "config": {**asdict(config), "policy_head": head},
+        "config": _config_record(config, env),
         "env": env.to_dict(),
         "levels": [lv if isinstance(lv, int) else str(getattr(lv, "name", lv)) for lv in levels],
         "image_shape": list(image_shape),
@@ -376,11 +382,8 @@ def untrained_checkpoint(
     probe = env.make(level, 0)
     obs, info = probe.reset(seed=0)
     image_shape, vector_dim = np.asarray(obs["image"]).shape, np.asarray(obs["vector"]).shape[0]
-    head = config.policy_head
-    if head == "auto":
-        head = "spatial" if env.obs_mode == "compact" and env.game == "blast" else "dense"
     meta = {
-        "config": {**asdict(config), "policy_head": head},
+        "config": _config_record(config, env),
         "env": env.to_dict(),
         "levels": [],
         "image_shape": list(image_shape),

@@ -11,7 +11,7 @@ from gymnasium import spaces
 
 from .game import N_ACTIONS, BlastGame, RewardWeights
 from .levels import Level, load_level
-from .render import COMPACT_CHANNELS, COMPACT_GRID, VECTOR_SIZE, compact_grid, frame, vector
+from .render import compact_grid, frame, observation_shapes, vector
 
 __all__ = ["ENV_ID", "BlastPuzzleEnv"]
 
@@ -93,12 +93,13 @@ class BlastPuzzleEnv(gym.Env):
         self.game = BlastGame(
             self.level, seed=0, move_budget=budget, fidelity=fidelity, reward_weights=reward_weights
         )
+        image_shape, vector_size = observation_shapes(obs_mode)
         if obs_mode == "rgb":
-            image = spaces.Box(0, 255, (84, 84, 3), np.uint8)
+            image = spaces.Box(0, 255, image_shape, np.uint8)
         else:
-            image = spaces.Box(0.0, 1.0, (COMPACT_CHANNELS, COMPACT_GRID, COMPACT_GRID), np.float32)
+            image = spaces.Box(0.0, 1.0, image_shape, np.float32)
         self.observation_space = spaces.Dict(
-            {"image": image, "vector": spaces.Box(0.0, 1.0, (VECTOR_SIZE,), np.float32)}
+            {"image": image, "vector": spaces.Box(0.0, 1.0, (vector_size,), np.float32)}
         )
         self.action_space = spaces.Discrete(N_ACTIONS)
 

@@ -22,6 +22,7 @@ __all__ = [
     "VECTOR_SIZE",
     "compact_grid",
     "frame",
+    "observation_shapes",
     "vector",
 ]
 
@@ -37,6 +38,14 @@ COMPACT_CHANNELS = 12
 #: on board (12), then what the goals still want: per colour of the level (6), crates, balloons.
 VECTOR_SIZE = 20
 _MAX_COLORS = 6
+
+
+def observation_shapes(obs_mode: str) -> tuple[tuple[int, int, int], int]:
+    """``(image shape, vector length)`` of the observation in ``obs_mode``: the 84 x 84 RGB
+    frame (channels last) or the compact grid (channels first)."""
+    if obs_mode == "rgb":
+        return (84, 84, 3), VECTOR_SIZE
+    return (COMPACT_CHANNELS, COMPACT_GRID, COMPACT_GRID), VECTOR_SIZE
 
 
 @lru_cache(maxsize=64)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import asdict
 
 import numpy as np
 import pytest
@@ -199,3 +200,23 @@ def test_train_ppo_command_records_its_options_in_the_checkpoint(tmp_path):
     assert meta["config"]["learning_rate"] == 0.001 and meta["config"]["policy_head"] == "spatial"
     assert meta["env"]["move_budget_multiplier"] == 1.0  # the human limit, by default
     assert meta["image_shape"] == [12, 16, 16] and meta["vector_dim"] == 20
+
+
+def test_a_policy_of_the_old_observation_layout_is_refused_in_one_error(tmp_path):
+    pytest.importorskip("pymunk")
+    from sbi_churn.agents.checkpoint import build_agent, save_checkpoint
+    from sbi_churn.agents.players import AgentSpec, play_run
+
+    # The layout before the goal panel: 11 grid channels, a vector of 12.
+    meta = {
+        "config": {**asdict(PPOConfig()), "policy_head": "dense"},
+        "env": EnvSpec().to_dict(),
+        "levels": [],
+        "image_shape": [11, 16, 16],
+        "vector_dim": 12,
+        "n_actions": 1024,
+    }
+    save_checkpoint(tmp_path / "old", meta, {"agent": build_agent(meta).state_dict()})
+    spec = AgentSpec("ppo", checkpoint=str(tmp_path / "old"))
+    with pytest.raises(CheckpointError, match=r"\(11, 16, 16\) \+ vector 12.*train-ppo"):
+        play_run(spec, level=1, seed=0)
