@@ -16,13 +16,14 @@ from pathlib import Path
 
 import pandas as pd
 
+from sbi_churn.io import write_table
+from sbi_churn.reproduction import HARDEST_FILE
 from sbi_churn.tables import add_run_metrics
 
 from .players import AgentSpec
 from .runner import playtest
 
 __all__ = ["METHODS", "hardest_levels", "run_table2", "summarise", "to_markdown"]
-
 #: Table 2's rows, in the paper's order.
 METHODS = ("mcts-vanilla", "mcts-drl", "mcts-myopic", "mcts-drl-myopic", "ppo")
 LABELS = {
@@ -106,7 +107,9 @@ def run_table2(
     levels_folder: str | None = None,
     progress: bool = True,
 ) -> tuple[pd.DataFrame, str]:
-    """Play Table 2's experiment; write ``table2.csv`` and ``table2.md`` under ``out``.
+    """Play Table 2's experiment; write ``table2.csv``, ``table2.md`` and the Runs of every
+    method together as ``runs_mcts-hardest.parquet`` (the file ``sbi-churn reproduce`` reads
+    from a benchmark folder) under ``out``.
 
     ``levels`` fixes the levels; else the five hardest by ``human`` pass rate; else by
     goal-greedy pass rate over ``greedy_runs`` runs of every ladder level.
@@ -140,7 +143,9 @@ def run_table2(
         )
         runs = ppo_runs if method == "ppo" else mcts_runs
         tables.append(playtest(spec, levels, runs, out / f"runs_{method}.csv", **common))
-    summary = summarise(pd.concat(tables, ignore_index=True))
+    runs = pd.concat(tables, ignore_index=True)
+    write_table(runs, out / HARDEST_FILE)
+    summary = summarise(runs)
     summary.to_csv(out / "table2.csv", index=False)
     markdown = to_markdown(summary)
     (out / "table2.md").write_text(markdown)

@@ -56,8 +56,7 @@ _REQUIRED = {
     ),
 }
 HARDEST_COMMAND = (
-    "sbi-churn table2 --human FOLDER/human.csv --out DIR, then concatenate DIR/runs_*.csv "
-    f"into FOLDER/{HARDEST_FILE}"
+    f"sbi-churn table2 --human FOLDER/human.csv --out DIR, then copy DIR/{HARDEST_FILE} into FOLDER"
 )
 
 

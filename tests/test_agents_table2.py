@@ -6,7 +6,10 @@ import pandas as pd
 import pytest
 from sbi_churn.agents.players import AgentSpec
 from sbi_churn.agents.runner import playtest
-from sbi_churn.agents.table2 import hardest_levels, summarise, to_markdown
+from sbi_churn.agents.table2 import hardest_levels, run_table2, summarise, to_markdown
+
+from sbi_churn.io import read_runs
+from sbi_churn.reproduction import HARDEST_FILE
 
 
 def test_hardest_levels_are_the_lowest_pass_rates():
@@ -26,3 +29,18 @@ def test_summary_and_markdown_state_rates_and_how_runs_were_made(tmp_path):
     text = to_markdown(summary)
     assert "| Vanilla MCTS |" in text and "Pass rate L1" in text
     assert "5 iterations per move, planning fidelity planning" in text
+
+
+def test_run_table2_writes_the_runs_a_benchmark_folder_holds(tmp_path):
+    summary, _ = run_table2(
+        tmp_path,
+        checkpoint=None,
+        levels=[1],
+        mcts_runs=1,
+        iterations=2,
+        methods=("mcts-vanilla", "mcts-myopic"),
+        progress=False,
+    )
+    runs = read_runs(tmp_path / HARDEST_FILE)
+    assert sorted(runs["agent"]) == ["mcts-myopic", "mcts-vanilla"]
+    assert list(summary["runs"]) == [1, 1]
