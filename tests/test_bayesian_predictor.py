@@ -12,8 +12,14 @@ import pytest
 from scipy import stats
 
 from sbi_churn.errors import NotFittedError, SbiChurnError, TableError
-from sbi_churn.population.bayes_model import GLOBAL_SITES, simulate_dataset, skill_scale
-from sbi_churn.population.typegrid import TypeGrid
+from sbi_churn.population.bayes_model import (
+    GLOBAL_SITES,
+    POPULATION_SITES,
+    population_params,
+    simulate_dataset,
+    skill_scale,
+)
+from sbi_churn.population.typegrid import TypeGrid, level_rates
 from sbi_churn.predictors.bayesian import BayesianPopulationPredictor
 
 GRID = TypeGrid(n_skill=6, max_failures=12)
@@ -118,6 +124,21 @@ def test_difficulty_is_the_regression_plus_its_scaled_residual_at_every_level(fi
     np.testing.assert_allclose(rebuilt, s["difficulty"], rtol=1e-4, atol=1e-4)
     assert {"difficulty_scaled", "difficulty_free"} <= set(s)
     assert s["difficulty_free"].shape[1] == len(HELD_OUT)
+
+
+def test_latent_rates_cover_the_levels_after_the_last_observed_one(fitted):
+    # Level 30 is held out, so sampling computed the mean field through level 29 only; the fit
+    # fills in every level from each draw's difficulty, and that must be the mean field's own.
+    model, _, _, _ = fitted
+    s = model.samples_
+    assert s["pass_rate_latent"].shape == s["churn_rate_latent"].shape == s["difficulty"].shape
+    for i in (0, len(s["difficulty_sd"]) - 1):
+        params = population_params({k: s[k][i] for k in POPULATION_SITES})
+        rates = level_rates(s["difficulty"][i], params, GRID)
+        for name in ("pass_rate", "churn_rate"):
+            np.testing.assert_allclose(
+                s[f"{name}_latent"][i], rates[name], rtol=1e-4, atol=1e-7, err_msg=name
+            )
 
 
 def test_retention_curve_decreases_and_brackets_its_mean(fitted):

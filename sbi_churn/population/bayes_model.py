@@ -249,7 +249,13 @@ def population_model(
     scale = skill_scale(skill_sd)
     difficulty = numpyro.deterministic("difficulty", scale * marginal)
     population = sample_population(skill_sd)
-    rates = level_rates(difficulty, population, grid)
+    # A level's rates depend on it and the levels before it only (its players are the survivors
+    # of those), so a fit needs the mean field through the last observed level, no further: the
+    # studio's forecast (telemetry up to level 134 of 168) saves a fifth of every gradient. The
+    # latent sites then stop there; BayesianPopulationPredictor recomputes the tail after
+    # sampling. Without telemetry (prior or predictive draws) every level is computed.
+    through = n_levels if pass_rate is None else int(np.max(observed_levels)) + 1
+    rates = level_rates(difficulty[:through], population, grid)
     pass_mean = numpyro.deterministic("pass_rate_latent", rates["pass_rate"])
     churn_mean = numpyro.deterministic("churn_rate_latent", rates["churn_rate"])
 

@@ -186,6 +186,26 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         self.draws_ = _to_host(self.mcmc_.get_samples(group_by_chain=True))
         self.sample_stats_ = _to_host(self.mcmc_.get_extra_fields(group_by_chain=True))
         self.samples_ = {k: v.reshape(-1, *v.shape[2:]) for k, v in self.draws_.items()}
+        self._complete_latent_rates(raw)
+
+    def _complete_latent_rates(self, raw: np.ndarray) -> None:
+        """Mean-field rates of every fitted level, where sampling stopped at the last observed.
+
+        The model computes the rates only through the last level with telemetry (the later
+        ones cannot change the likelihood); the levels after it get theirs from each draw's
+        difficulty here, in one batched pass, so ``*_rate_latent`` cover the whole sequence.
+        """
+        if self.samples_["pass_rate_latent"].shape[-1] == len(raw):
+            return
+        n_chains, per_chain = self.draws_["difficulty_sd"].shape[:2]
+        index = np.arange(n_chains * per_chain).reshape(n_chains, per_chain)
+        latent = self._latent(raw, self.samples_["difficulty_eps"][index], index)
+        for name, values in latent.items():
+            dtype = self.draws_[f"{name}_latent"].dtype
+            self.draws_[f"{name}_latent"] = values.astype(dtype)
+            self.samples_[f"{name}_latent"] = self.draws_[f"{name}_latent"].reshape(
+                n_chains * per_chain, -1
+            )
 
     def _model_kwargs(self, x_std: np.ndarray) -> dict[str, Any]:
         from ..population.typegrid import TypeGrid
