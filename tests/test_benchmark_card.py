@@ -56,7 +56,7 @@ def test_curves_refuse_to_resume_with_other_settings(tmp_path):
         _check_resume_settings(path, {"episodes": 8, "skills": (0.0, 1.0)})
 
 
-def test_card_runs_column_says_it_shows_the_median_budget_and_its_multiple_of_the_limit(
+def test_card_runs_columns_show_the_median_budget_its_multiple_of_the_limit_and_search(
     tmp_path,
 ):
     from sbi_churn.benchmark.card import _runs_section
@@ -70,9 +70,13 @@ def test_card_runs_column_says_it_shows_the_median_budget_and_its_multiple_of_th
         }
     )
     runs.to_csv(tmp_path / "runs_ppo.csv", index=False)
-    header, _, row = _runs_section(tmp_path)[2:5]
-    assert header.split("|")[-2].strip() == "median move budget"
-    assert row.split("|")[-2].strip() == "66 moves (4 × the human move limit)"
+    mcts = runs.assign(agent="mcts-drl-myopic", iterations=25, planning_fidelity="planning")
+    mcts.to_csv(tmp_path / "runs_mcts.csv", index=False)
+    header, _, mcts_row, ppo_row = _runs_section(tmp_path)[2:6]
+    assert [c.strip() for c in header.split("|")[-3:-1]] == ["median move budget", "search"]
+    assert ppo_row.split("|")[-3].strip() == "66 moves (4 × the human move limit)"
+    assert ppo_row.split("|")[-2].strip() == "—"
+    assert mcts_row.split("|")[-2].strip() == "25 iterations per move, planning fidelity planning"
 
 
 def test_card_regenerate_block_keeps_each_continued_command_on_its_own_lines():

@@ -25,7 +25,12 @@ sbi-churn train-ppo ...                      # the PPO player (see the runs sect
 sbi-churn playtest --agent ppo --checkpoint agents/checkpoints/ppo_ladder --runs 25 \\
     --chunk-size 25 --out sbi_churn/data/benchmark/runs_ppo.parquet
 sbi-churn playtest --agent mcts-drl-myopic --checkpoint agents/checkpoints/ppo_ladder \\
-    --runs 5 --iterations 25 --out sbi_churn/data/benchmark/runs_mcts-drl-myopic.parquet
+    --runs 5 --iterations 25 --workers 2 \\
+    --out sbi_churn/data/benchmark/runs_mcts-drl-myopic.parquet
+sbi-churn table2 --checkpoint agents/checkpoints/ppo_ladder \\
+    --human sbi_churn/data/benchmark/human.csv --mcts-runs 10 \\
+    --iterations 25 --workers 2 --out benchmarks/results/table2
+cp benchmarks/results/table2/runs_mcts-hardest.parquet sbi_churn/data/benchmark/
 sbi-churn benchmark card                     # this card and its figure
 """
 
@@ -51,8 +56,8 @@ def _runs_section(folder: Path) -> list[str]:
     if not files:
         return [*lines, "No Runs tables are bundled yet.", ""]
     lines += [
-        "| file | agent | levels | runs per level (min–max) | median move budget |",
-        "|---|---|---|---|---|",
+        "| file | agent | levels | runs per level (min–max) | median move budget | search |",
+        "|---|---|---|---|---|---|",
     ]
     for path in files:
         runs = pd.read_parquet(path) if path.suffix == ".parquet" else pd.read_csv(path)
@@ -60,9 +65,22 @@ def _runs_section(folder: Path) -> list[str]:
             per_level = part.groupby("level").size()
             lines.append(
                 f"| `{path.name}` | {agent} | {per_level.size} | "
-                f"{per_level.min()}–{per_level.max()} | {_budget(part)} |"
+                f"{per_level.min()}–{per_level.max()} | {_budget(part)} | {_search(part)} |"
             )
     return [*lines, ""]
+
+
+def _search(runs: pd.DataFrame) -> str:
+    """An MCTS agent's budget: iterations per move (the paper's is 200) and planning fidelity."""
+    if "iterations" not in runs or runs["iterations"].isna().all():
+        return "—"
+    iterations = " / ".join(f"{int(i)}" for i in sorted(runs["iterations"].dropna().unique()))
+    text = f"{iterations} iterations per move"
+    if "planning_fidelity" in runs:
+        text += (
+            f", planning fidelity {' / '.join(sorted(runs['planning_fidelity'].dropna().unique()))}"
+        )
+    return text
 
 
 def _budget(runs: pd.DataFrame) -> str:
