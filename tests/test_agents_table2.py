@@ -32,6 +32,7 @@ def test_summary_and_markdown_state_rates_and_how_runs_were_made(tmp_path):
 
 
 def test_run_table2_writes_the_runs_a_benchmark_folder_holds(tmp_path):
+    pytest.importorskip("pymunk")
     summary, _ = run_table2(
         tmp_path,
         checkpoint=None,
