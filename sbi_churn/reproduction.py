@@ -72,6 +72,7 @@ class ReproductionSettings:
     seed: int = 0
     skip_bayesian: bool = False
     bayesian_agent: str = "mcts-drl-myopic"
+    bayesian_feature_sets: tuple[str, ...] = FEATURE_SETS
     chains: int = 4
     warmup: int = 500
     draws: int = 500
@@ -165,7 +166,17 @@ def reproduction_configs(settings: ReproductionSettings) -> list[tuple[str, str,
         for fs in FEATURE_SETS
     ]
     if not settings.skip_bayesian:
-        configs += [(settings.bayesian_agent, fs, "bayesian") for fs in FEATURE_SETS]
+        unknown = [fs for fs in settings.bayesian_feature_sets if fs not in FEATURE_SETS]
+        if unknown or not settings.bayesian_feature_sets:
+            raise SbiChurnError(
+                f"Bayesian feature sets {list(settings.bayesian_feature_sets)}: choose one or "
+                f"more of {', '.join(FEATURE_SETS)}"
+            )
+        configs += [
+            (settings.bayesian_agent, fs, "bayesian")
+            for fs in FEATURE_SETS
+            if fs in settings.bayesian_feature_sets
+        ]
     return configs
 
 

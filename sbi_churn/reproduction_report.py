@@ -243,7 +243,8 @@ def _header(result: ReproductionResult, command: str | None, wall_s: float | Non
     bayes = (
         "Bayesian model skipped."
         if s.skip_bayesian
-        else f"Bayesian model on {s.bayesian_agent} features, NUTS {s.chains} chains × "
+        else f"Bayesian model on {s.bayesian_agent} features "
+        f"({', '.join(s.bayesian_feature_sets)}), NUTS {s.chains} chains × "
         f"({s.warmup} warm-up + {s.draws} draws), type grid {s.grid_skill} skills × "
         f"{s.grid_failures} failures."
     )

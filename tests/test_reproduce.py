@@ -11,6 +11,7 @@ from click.testing import CliRunner
 
 import sbi_churn.evaluation as evaluation
 from sbi_churn.cli import main
+from sbi_churn.errors import SbiChurnError
 from sbi_churn.paper_findings import findings
 from sbi_churn.predictors.base import RatePredictor
 from sbi_churn.predictors.baseline import BaselinePredictor
@@ -250,3 +251,11 @@ def test_the_real_bayesian_model_runs_with_tiny_nuts_settings(bench, tmp_path):
     assert result.exit_code == 0, result.output
     table1 = pd.read_csv(tmp_path / "table1.csv")
     assert (table1["predictor"] == "bayesian").sum() == 3
+
+
+def test_bayesian_feature_sets_choose_the_bayesian_rows_and_a_wrong_name_is_refused():
+    paper = reproduction_configs(ReproductionSettings(skip_bayesian=True))
+    chosen = reproduction_configs(ReproductionSettings(bayesian_feature_sets=("F3P",)))
+    assert chosen == [*paper, ("mcts-drl-myopic", "F3P", "bayesian")]
+    with pytest.raises(SbiChurnError, match="F17"):
+        reproduction_configs(ReproductionSettings(bayesian_feature_sets=("F3P", "F17")))

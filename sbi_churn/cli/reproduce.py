@@ -42,6 +42,13 @@ from .benchmark import DEFAULT_DIR
     show_default=True,
     help="Whose features the Bayesian model gets (with each feature set).",
 )
+@click.option(
+    "--bayesian-feature-sets",
+    default="F16,F3,F3P",
+    show_default=True,
+    help="Which feature sets the Bayesian model is cross-validated with, comma-separated "
+    "(each costs --folds NUTS fits).",
+)
 @click.option("--grid-skill", type=click.IntRange(min=2), default=12, show_default=True)
 @click.option("--grid-failures", type=click.IntRange(min=1), default=30, show_default=True)
 @click.option("--extended-seeds", type=click.IntRange(min=1), default=5, show_default=True)
@@ -66,6 +73,7 @@ def reproduce(
     max_tree_depth,
     skip_bayesian,
     bayesian_agent,
+    bayesian_feature_sets,
     grid_skill,
     grid_failures,
     extended_seeds,
@@ -90,6 +98,9 @@ def reproduce(
         seed=seed,
         skip_bayesian=skip_bayesian,
         bayesian_agent=bayesian_agent,
+        bayesian_feature_sets=tuple(
+            fs.strip() for fs in bayesian_feature_sets.split(",") if fs.strip()
+        ),
         chains=chains,
         warmup=warmup,
         draws=draws,
