@@ -262,3 +262,28 @@ def test_position_trend_adds_the_standardised_slot_as_the_last_covariate(tmp_pat
     loaded = load_model(save_model(model, tmp_path / "model"))
     assert loaded.coefficient_names_ == model.coefficient_names_
     pd.testing.assert_frame_equal(loaded.predict(features), model.predict(features))
+
+
+def test_the_model_takes_traced_data_as_the_sbc_benchmark_passes_them():
+    # MCMC(jit_model_args=True) traces the data so one compiled sampler serves every dataset;
+    # the observed levels' residual scale must then come from jnp, with the same values.
+    from functools import partial
+
+    import jax
+    from numpyro.infer import MCMC, NUTS
+    from numpyro.infer.util import log_density
+
+    from sbi_churn.population.bayes_model import population_model
+
+    model = partial(population_model, grid=GRID)
+    features, human, _ = simulate_dataset(8, 1, seed=3, grid=GRID)
+    x = features.to_numpy(dtype=float)
+    pass_rate, churn_rate = human["pass_rate"].to_numpy(), human["churn_rate"].to_numpy()
+    mcmc = MCMC(NUTS(model), num_warmup=3, num_samples=3, progress_bar=False, jit_model_args=True)
+    mcmc.run(jax.random.PRNGKey(0), x, None, pass_rate, churn_rate)
+    point = {k: v[0] for k, v in mcmc.get_samples().items()}
+
+    def density(rates):
+        return log_density(model, (x, None, rates, churn_rate), {}, point)[0]
+
+    np.testing.assert_allclose(jax.jit(density)(pass_rate), density(pass_rate), rtol=1e-5)

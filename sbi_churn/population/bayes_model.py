@@ -86,6 +86,7 @@ Why these priors:
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import numpyro
@@ -219,12 +220,7 @@ def population_model(
     parts, order = [], []
     if observed.any():
         idx = np.flatnonzero(observed)
-        p_hat = np.full(n_levels, 0.5)
-        if pass_rate is not None:
-            p_hat[np.asarray(observed_levels)] = np.clip(
-                np.asarray(pass_rate, dtype=float), 0.02, 0.98
-            )
-        info = jnp.asarray(p_hat[idx] * (1.0 - p_hat[idx]), dtype=mean_d.dtype)
+        info = jnp.asarray(_pass_information(pass_rate, observed_levels, idx), dtype=mean_d.dtype)
         s_l = 1.0 / jnp.sqrt(1.0 / sd_d**2 + kappa_p * info)
         with numpyro.plate("centred_level", idx.size):
             scaled = numpyro.sample("difficulty_scaled", dist.Normal(0.0, sd_d / s_l))
@@ -267,6 +263,23 @@ def population_model(
     with numpyro.plate("observed_level", len(observed_levels)):
         numpyro.sample("pass_rate_obs", pass_dist, obs=pass_rate)
         numpyro.sample("churn_rate_obs", churn_dist, obs=churn_observation(churn_rate, n))
+
+
+def _pass_information(pass_rate, observed_levels, levels: np.ndarray):
+    """``p_l (1 - p_l)`` at ``levels`` (all observed): the observed pass rate clipped to
+    [0.02, 0.98], or 0.5 without data.
+
+    In float64 numpy when the data are concrete, in jnp when ``MCMC(jit_model_args=True)``
+    passes them traced (as the SBC benchmark does, to compile once for every replication).
+    """
+    if pass_rate is None:
+        return np.full(levels.size, 0.25)
+    row = np.empty(int(np.max(observed_levels)) + 1, dtype=int)
+    row[np.asarray(observed_levels)] = np.arange(len(observed_levels))
+    xp = jnp if isinstance(pass_rate, jax.core.Tracer) else np
+    rates = xp.asarray(pass_rate) if xp is jnp else np.asarray(pass_rate, dtype=float)
+    p_hat = xp.clip(rates[row[levels]], 0.02, 0.98)
+    return p_hat * (1.0 - p_hat)
 
 
 def sample_population(skill_sd) -> PopulationParams:
