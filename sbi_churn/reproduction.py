@@ -62,7 +62,8 @@ HARDEST_COMMAND = (
 
 @dataclass(frozen=True)
 class ReproductionSettings:
-    """Every setting that changes a number (all of them key the fit cache).
+    """Every setting that changes a number (all of them key the fit cache); a Bayesian agent
+    or feature set that does not exist is refused here, before any table is read.
 
     ``seed`` seeds the CV folds, the extended predictor's optimiser and NUTS. The extended
     predictor averages ``extended_seeds`` optimiser seeds per fold, as the paper did with 5.
@@ -83,6 +84,20 @@ class ReproductionSettings:
     extended_seeds: int = 5
     extended_players: int = 3000
     extended_evaluations: int = 300
+
+    def __post_init__(self) -> None:
+        if self.skip_bayesian:
+            return
+        if self.bayesian_agent not in PAPER_AGENTS:
+            raise SbiChurnError(
+                f"unknown Bayesian agent {self.bayesian_agent!r}; choose ppo or mcts-drl-myopic"
+            )
+        unknown = [fs for fs in self.bayesian_feature_sets if fs not in FEATURE_SETS]
+        if unknown or not self.bayesian_feature_sets:
+            raise SbiChurnError(
+                f"Bayesian feature sets {list(self.bayesian_feature_sets)}: choose one or "
+                f"more of {', '.join(FEATURE_SETS)}"
+            )
 
 
 @dataclass
@@ -166,12 +181,6 @@ def reproduction_configs(settings: ReproductionSettings) -> list[tuple[str, str,
         for fs in FEATURE_SETS
     ]
     if not settings.skip_bayesian:
-        unknown = [fs for fs in settings.bayesian_feature_sets if fs not in FEATURE_SETS]
-        if unknown or not settings.bayesian_feature_sets:
-            raise SbiChurnError(
-                f"Bayesian feature sets {list(settings.bayesian_feature_sets)}: choose one or "
-                f"more of {', '.join(FEATURE_SETS)}"
-            )
         configs += [
             (settings.bayesian_agent, fs, "bayesian")
             for fs in FEATURE_SETS
@@ -237,10 +246,6 @@ def reproduce(
 
     settings = settings or ReproductionSettings()
     tables = read_benchmark(folder)
-    if not settings.skip_bayesian and settings.bayesian_agent not in PAPER_AGENTS:
-        raise SbiChurnError(
-            f"unknown Bayesian agent {settings.bayesian_agent!r}; choose ppo or mcts-drl-myopic"
-        )
     configs = reproduction_configs(settings)
     predictors = dict(predictors) if predictors is not None else make_predictors(settings)
     features = compute_feature_tables(
