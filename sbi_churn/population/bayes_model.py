@@ -24,22 +24,32 @@ its prior. A level with telemetry is sampled as a *data-scaled residual*: its re
 ``r_l = delta_l - a - x_l . beta ~ Normal(0, sd_d)`` (``delta_l`` its marginal difficulty) is
 written ``r_l = s_l u_l`` with ``u_l ~ Normal(0, sd_d / s_l)`` (site ``difficulty_scaled``) and
 
-    s_l = (1 / sd_d^2 + kappa_p p_l (1 - p_l))^(-1/2),
+    s_l = (1 / sd_d^2 + kappa_0 p_l (1 - p_l))^(-1/2),   kappa_0 = 100 (a constant),
 
-the posterior sd of ``r_l`` under a Gaussian approximation of the pass-rate likelihood
-(``p_l`` the observed pass rate, clipped to [0.02, 0.98]; 0.5 when there is none).
-``difficulty_eps = r_l / sd_d`` is recorded for every level. Two reasons:
+about the posterior sd of ``r_l`` under a Gaussian approximation of the pass-rate likelihood
+(``p_l`` the observed pass rate, clipped to [0.02, 0.98]; 0.5 when there is none), with the
+pass precision held at ``kappa_0``, its prior median. ``difficulty_eps = r_l / sd_d`` is
+recorded for every level. Three reasons:
 
 * the *residual*, not ``delta_l``: a shift of every difficulty together, which a change of
   ``skill_sd`` or of persistence demands (survivors get more skilled), is then a move of ``a``
   alone, one coordinate of the dense block of the mass matrix over the global parameters;
-* *scaled* by ``s_l``: the width of ``u_l`` a posteriori no longer moves with ``kappa_p`` and
-  ``sd_d`` (otherwise a funnel between the pass precision and every level's residual).
+* *scaled* by ``s_l``: the width of ``u_l`` a posteriori is about 1 however tightly the level's
+  telemetry pins it (``s_l`` goes from ``sd_d`` for a level the data say little about to
+  ``(kappa_0 p_l (1 - p_l))^(-1/2)`` for a well-measured one), and follows ``sd_d`` (no funnel);
+* scaled with the *constant* ``kappa_0``, not the sampled ``kappa_p``: a well-measured level's
+  residual is pinned by its data whatever ``kappa_p`` is, so with ``kappa_p`` in ``s_l`` every
+  ``u_l`` had to grow like ``sqrt(kappa_p)`` whenever ``kappa_p`` moved, a 134-dimensional ridge
+  (in the forecast fit, the log pass precision had correlation 0.94 with ``sum u_l^2``).
 
 Measured on 168 levels simulated from the model (1 chain, 500 warm-up + 500 draws, mass dense
 over the globals): bulk ESS of ``difficulty_intercept``, ``skill_sd``, ``persistence_median``,
 ``learning_rate`` and ``pass_precision`` went from 22, 26, 42, 54, 12 (``delta_l`` sampled
-centred, 6 divergences) to 107, 100, 176, 159, 16 (none), at the same ~50 leapfrog steps per draw.
+centred, 6 divergences) to 107, 100, 176, 159, 16 (none), at the same ~50 leapfrog steps per draw,
+with ``kappa_p`` in ``s_l``. Holding it at ``kappa_0`` then took the forecast fit on the bundled
+benchmark (``sbi-churn forecast``, 4 chains x (250 + 250)) from bulk ESS 33 to 153 for
+``pass_precision`` (R-hat 1.10 to 1.04), 120 to 234 for ``difficulty_sd``, and from the lowest
+tail ESS 67 to 170, at the same ~33 leapfrog steps per draw (``skill_sd`` went from 177 to 105).
 
     pass_precision  kappa_p ~ LogNormal(log 100, 1.5)
     churn_precision kappa_c ~ LogNormal(log 300, 1.5)
@@ -129,6 +139,7 @@ GLOBAL_SITES = (
 """Every parameter that is not per level (``difficulty_coef`` has one entry per feature)."""
 
 _RATE_FLOOR = 1e-6  # keeps Beta shapes positive where the mean field is numerically 0 or 1
+_SCALE_PRECISION = 100.0  # kappa_0 of the residuals' scale s_l: the pass precision's prior median
 
 
 def skill_scale(skill_sd):
@@ -210,7 +221,6 @@ def population_model(
     intercept = numpyro.sample("difficulty_intercept", dist.Normal(0.0, 2.0))
     coef = numpyro.sample("difficulty_coef", dist.Normal(0.0, 1.0).expand([n_features]).to_event(1))
     sd_d = numpyro.sample("difficulty_sd", dist.HalfNormal(1.0))
-    # Sampled before the difficulties: it sets the observed levels' residual scale s_l.
     kappa_p = numpyro.sample("pass_precision", dist.LogNormal(np.log(100.0), 1.5))
     mean_d = intercept + features @ coef
     observed = np.zeros(n_levels, dtype=bool)
@@ -221,7 +231,7 @@ def population_model(
     if observed.any():
         idx = np.flatnonzero(observed)
         info = jnp.asarray(_pass_information(pass_rate, observed_levels, idx), dtype=mean_d.dtype)
-        s_l = 1.0 / jnp.sqrt(1.0 / sd_d**2 + kappa_p * info)
+        s_l = 1.0 / jnp.sqrt(1.0 / sd_d**2 + _SCALE_PRECISION * info)
         with numpyro.plate("centred_level", idx.size):
             scaled = numpyro.sample("difficulty_scaled", dist.Normal(0.0, sd_d / s_l))
         resid = s_l * scaled
