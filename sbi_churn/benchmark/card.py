@@ -22,7 +22,7 @@ sbi-churn ladder generate                    # the committed ladder (env/levels/
 sbi-churn benchmark curves --episodes 20     # human-like play on 9 skills per level (resumable)
 sbi-churn benchmark cohort                   # 95 266 players through the ladder -> human.csv
 sbi-churn train-ppo ...                      # the PPO player (see the runs section)
-sbi-churn playtest --agent ppo --checkpoint agents/checkpoints/ppo_ladder --runs 25 \\
+sbi-churn playtest --agent ppo --checkpoint agents/checkpoints/ppo_ladder --runs 200 \\
     --chunk-size 25 --out sbi_churn/data/benchmark/runs_ppo.parquet
 sbi-churn playtest --agent mcts-drl-myopic --checkpoint agents/checkpoints/ppo_ladder \\
     --runs 5 --iterations 25 --workers 2 \\
