@@ -273,5 +273,15 @@ def _warnings(report: DiagnosticsReport) -> list[str]:
                 "the LOO estimate is unreliable there. Check the flagged levels' telemetry "
                 "and features for errors or outliers; if they are right, the model misfits "
                 "them (consider a more robust likelihood or K-fold cross-validation)."
+                + (_MANY_FLAGGED if len(high) >= max(3, 0.1 * len(k)) else "")
             )
     return out
+
+
+# Added to the Pareto-k warning when at least a tenth of the levels (and 3) are flagged.
+_MANY_FLAGGED = (
+    " So many flagged levels usually mean that each level has a parameter of its own (in the "
+    "population model, its difficulty residual), which leaving its telemetry out takes away: "
+    "importance sampling cannot stand in for that refit, whether or not the model fits. "
+    "Compare models by K-fold cross-validation over levels (`sbi-churn evaluate`) instead."
+)

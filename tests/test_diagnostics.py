@@ -114,6 +114,17 @@ def test_an_influential_level_gives_a_pareto_k_warning_naming_it():
     assert k["4"] > THRESHOLDS["pareto_k"]
     (message,) = [w for w in report.warnings if "Pareto-k" in w]
     assert "(levels 4)" in message and "Check the flagged levels" in message
+    assert "K-fold cross-validation over levels" not in message  # one level is not many
+
+
+def test_many_influential_levels_point_to_k_fold_cross_validation():
+    rng = np.random.default_rng(7)
+    ll = -1.0 + 0.05 * rng.standard_normal((N_CHAINS, N_DRAWS, N_LEVELS))
+    ll[..., :5] = -1.0 - 3.0 * rng.standard_exponential((N_CHAINS, N_DRAWS, 5)) ** 2
+    report = diagnose(_posterior(log_likelihood__y_obs=ll))
+    assert (report.loo["y_obs"].pareto_k > THRESHOLDS["pareto_k"]).sum() >= 3
+    (message,) = [w for w in report.warnings if "Pareto-k" in w]
+    assert "K-fold cross-validation over levels (`sbi-churn evaluate`)" in message
 
 
 def test_two_observed_sites_get_a_joint_whole_level_loo():
