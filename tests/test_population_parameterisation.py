@@ -1,0 +1,71 @@
+"""The population model's two ways of sampling the observed levels' residuals are one model.
+
+``centred=True`` samples an observed level's residual as ``u_l`` with ``r_l = s_l u_l``
+(site ``difficulty_scaled``); ``centred=False`` as ``eps_l`` with ``r_l = sd_d eps_l`` (site
+``difficulty_free``). At the same point (``u_l = sd_d eps_l / s_l``) the two log joint
+densities must differ by the change of variables alone, ``sum_l log(s_l / sd_d)``.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+
+import numpy as np
+import pytest
+from numpyro.infer.util import log_density
+
+from sbi_churn.population import bayes_model
+from sbi_churn.population.typegrid import TypeGrid
+
+GRID = TypeGrid(n_skill=6, max_failures=12)
+N_LEVELS = 8
+GLOBALS = {
+    "difficulty_intercept": 0.3,
+    "difficulty_coef": np.array([0.4, -0.2]),
+    "difficulty_sd": 0.7,
+    "skill_sd": 1.1,
+    "learning_rate": 0.12,
+    "persistence_median": 5.0,
+    "persistence_sd": 0.8,
+    "boredom_mean": 0.03,
+    "boredom_concentration": 20.0,
+    "churn_precision": 300.0,
+}
+
+
+@pytest.mark.parametrize("pass_precision", [5.0, 100.0, 3000.0])
+def test_scaled_residuals_are_a_change_of_variables_of_the_non_centred_ones(pass_precision):
+    rng = np.random.default_rng(3)
+    features = rng.normal(size=(N_LEVELS, 2))
+    pass_rate = rng.uniform(0.01, 0.95, N_LEVELS)  # below the 0.02 clip on purpose
+    pass_rate[0] = 0.01
+    churn_rate = rng.uniform(0.005, 0.05, N_LEVELS)
+    eps = rng.normal(size=N_LEVELS)
+    params = {**GLOBALS, "pass_precision": pass_precision}
+    sd_d = params["difficulty_sd"]
+
+    p_hat = np.clip(pass_rate, 0.02, 0.98)
+    s_l = (1.0 / sd_d**2 + bayes_model._SCALE_PRECISION * p_hat * (1.0 - p_hat)) ** -0.5
+    args = (features, None, pass_rate, churn_rate)
+    scaled, scaled_trace = log_density(
+        partial(bayes_model.population_model, grid=GRID, centred=True),
+        args,
+        {},
+        {**params, "difficulty_scaled": sd_d * eps / s_l},
+    )
+    free, free_trace = log_density(
+        partial(bayes_model.population_model, grid=GRID, centred=False),
+        args,
+        {},
+        {**params, "difficulty_free": eps},
+    )
+
+    # The same point: the same residuals, hence the same mean field.
+    np.testing.assert_allclose(scaled_trace["difficulty_eps"]["value"], eps, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(
+        scaled_trace["pass_rate_latent"]["value"],
+        free_trace["pass_rate_latent"]["value"],
+        rtol=1e-5,
+    )
+    jacobian = np.sum(np.log(s_l / sd_d))
+    np.testing.assert_allclose(float(scaled), float(free) + jacobian, rtol=1e-5, atol=1e-3)
