@@ -20,6 +20,14 @@ every row present after each run, so a partial run still leaves honest partial r
 
     nice -n 10 python benchmarks/sbc_population.py --replications 100   # the committed run
     python benchmarks/sbc_population.py --replications 2 --quick         # check that it runs
+
+One process has twice stopped after about 51 fits with an LLVM "Cannot allocate memory" error
+while compiling (memory grows from fit to fit; not yet traced). Every finished replication is
+on disk by then, so a shell loop that reruns the command carries on where it stopped:
+
+    for try in 1 2 3 4; do
+        nice -n 10 python benchmarks/sbc_population.py --replications 100 && break
+    done
 """
 
 from __future__ import annotations
