@@ -25,7 +25,7 @@ sbi-churn train-ppo ...                      # the PPO player (see the runs sect
 sbi-churn playtest --agent ppo --checkpoint agents/checkpoints/ppo_ladder --runs 200 \\
     --chunk-size 25 --out sbi_churn/data/benchmark/runs_ppo.parquet
 sbi-churn playtest --agent mcts-drl-myopic --checkpoint agents/checkpoints/ppo_ladder \\
-    --runs 5 --iterations 25 --workers 2 \\
+    --runs 10 --iterations 25 --workers 2 \\
     --out sbi_churn/data/benchmark/runs_mcts-drl-myopic.parquet
 sbi-churn table2 --checkpoint agents/checkpoints/ppo_ladder \\
     --human sbi_churn/data/benchmark/human.csv --mcts-runs 10 \\
