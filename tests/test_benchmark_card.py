@@ -85,4 +85,44 @@ def test_card_regenerate_block_keeps_each_continued_command_on_its_own_lines():
     lines = REGENERATE.splitlines()
     continued = [i for i, line in enumerate(lines) if line.endswith("\\")]
     assert continued, "the playtest commands are continued over two lines"
-    assert all(lines[i + 1].startswith("    --") for i in continued)
+    # A continuation is indented (options, or more input files), never a new command.
+    assert all(
+        lines[i + 1].startswith("    ") and not lines[i + 1].lstrip().startswith("sbi-churn")
+        for i in continued
+    )
+
+
+def test_card_lists_the_bundled_feature_tables_with_their_columns(tmp_path):
+    from sbi_churn.benchmark.card import _features_section
+
+    assert _features_section(tmp_path) == []  # no features/ folder: no section
+    (tmp_path / "features").mkdir()
+    table = pd.DataFrame({"level": [1, 2, 3], "pass_mean": 0.5, "moves_left_ratio": 0.2})
+    table.to_csv(tmp_path / "features" / "features_ppo_F3.csv", index=False)
+    lines = _features_section(tmp_path)
+    assert lines[0] == "## Features"
+    assert "| `features/features_ppo_F3.csv` | 3 | `pass_mean`, `moves_left_ratio` |" in lines
+
+
+def test_bundled_features_are_the_features_of_the_bundled_runs():
+    # A rerun of playtest changes the runs; this catches features left behind (the card's
+    # regenerate block has the command that rewrites them).
+    from importlib.resources import files
+
+    from sbi_churn.features import compute_features
+    from sbi_churn.io import read_features, read_runs
+
+    folder = files("sbi_churn") / "data" / "benchmark"
+    runs = pd.concat(
+        [read_runs(folder / f"runs_{agent}.parquet") for agent in ("ppo", "mcts-drl-myopic")],
+        ignore_index=True,
+    )
+    bundled = sorted((folder / "features").glob("features_*.csv"))
+    assert len(bundled) == 6
+    for path in bundled:
+        agent, feature_set = path.stem.removeprefix("features_").rsplit("_", 1)
+        expected = compute_features(runs, agent, feature_set)
+        stored = read_features(path)
+        pd.testing.assert_frame_equal(
+            stored.reset_index(drop=True), expected.reset_index(drop=True), rtol=1e-12
+        )

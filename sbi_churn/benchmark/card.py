@@ -27,6 +27,9 @@ sbi-churn playtest --agent ppo --checkpoint agents/checkpoints/ppo_ladder --runs
 sbi-churn playtest --agent mcts-drl-myopic --checkpoint agents/checkpoints/ppo_ladder \\
     --runs 10 --iterations 25 --workers 2 \\
     --out sbi_churn/data/benchmark/runs_mcts-drl-myopic.parquet
+sbi-churn features sbi_churn/data/benchmark/runs_ppo.parquet \\
+    sbi_churn/data/benchmark/runs_mcts-drl-myopic.parquet \\
+    --human sbi_churn/data/benchmark/human.csv --out sbi_churn/data/benchmark/features
 sbi-churn table2 --checkpoint agents/checkpoints/ppo_ladder \\
     --human sbi_churn/data/benchmark/human.csv --mcts-runs 10 \\
     --iterations 25 --workers 2 --out benchmarks/results/table2
@@ -67,6 +70,29 @@ def _runs_section(folder: Path) -> list[str]:
                 f"| `{path.name}` | {agent} | {per_level.size} | "
                 f"{per_level.min()}–{per_level.max()} | {_budget(part)} | {_search(part)} |"
             )
+    return [*lines, ""]
+
+
+def _features_section(folder: Path) -> list[str]:
+    """The bundled Features tables (``features/``, from ``sbi-churn features``), if any."""
+    files = sorted((folder / "features").glob("features_*.csv"))
+    if not files:
+        return []
+    lines = [
+        "## Features",
+        "",
+        "Per-level features of the runs above (`features/`, written by `sbi-churn features`; "
+        "the MCTS agent's F3P takes its best-run features from the PPO runs, the paper's "
+        "combination). `features/features.md` also has the paper's Figure 2: the Spearman "
+        "correlation of best-run features with the human pass rate.",
+        "",
+        "| file | levels | feature columns |",
+        "|---|---|---|",
+    ]
+    for path in files:
+        table = pd.read_csv(path)
+        columns = ", ".join(f"`{c}`" for c in table.columns if c != "level")
+        lines.append(f"| `features/{path.name}` | {len(table)} | {columns} |")
     return [*lines, ""]
 
 
@@ -164,6 +190,7 @@ def write_data_card(folder: str | Path, *, figure: bool = True) -> Path:
         "![pass versus churn by level](figure1_pass_vs_churn.png)",
         "",
         *_runs_section(folder),
+        *_features_section(folder),
         "## Settings",
         "",
         "Skill curves:",

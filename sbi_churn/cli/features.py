@@ -1,4 +1,4 @@
-"""``sbi-churn features RUNS --out DIR``: per-level features of every agent and feature set."""
+"""``sbi-churn features RUNS... --out DIR``: per-level features of every agent and feature set."""
 
 from __future__ import annotations
 
@@ -10,11 +10,15 @@ FEATURE_SET_NAMES = ["F16", "F20", "F3", "F3P"]
 
 
 @click.command()
-@click.argument("runs_path", metavar="RUNS", type=click.Path(dir_okay=False))
+@click.argument(
+    "runs_paths", metavar="RUNS...", nargs=-1, required=True, type=click.Path(dir_okay=False)
+)
 @click.option(
     "--out", type=click.Path(file_okay=False), required=True, help="Folder for the outputs."
 )
-@click.option("--agent", "agents", multiple=True, help="Agent (repeatable; default: all in RUNS).")
+@click.option(
+    "--agent", "agents", multiple=True, help="Agent (repeatable; default: all in the runs)."
+)
 @click.option(
     "--set",
     "feature_sets",
@@ -66,7 +70,7 @@ FEATURE_SET_NAMES = ["F16", "F20", "F3", "F3P"]
 )
 @click.option("--format", "fmt", type=click.Choice(["csv", "parquet"]), default="csv")
 def features(
-    runs_path: str,
+    runs_paths: tuple[str, ...],
     out: str,
     agents: tuple[str, ...],
     feature_sets: tuple[str, ...],
@@ -78,27 +82,31 @@ def features(
     correlation_agent: str,
     fmt: str,
 ) -> None:
-    """Compute F16/F20/F3/F3P features per level from a Runs table (CSV or Parquet).
+    """Compute F16/F20/F3/F3P features per level from Runs tables (CSV or Parquet).
 
-    Writes one Features table per (agent, feature set) as OUT/features_AGENT_SET.csv and a
-    short Markdown report OUT/features.md that links them. With --human, also the Spearman
-    correlation of best-run F3 features with the human pass rate (the paper's Figure 2), as a
-    table and a PNG.
+    Several RUNS files are read as one table (e.g. the MCTS runs and the PPO runs that give
+    F3P its best-run features). Writes one Features table per (agent, feature set) as
+    OUT/features_AGENT_SET.csv and a short Markdown report OUT/features.md that links them.
+    With --human, also the Spearman correlation of best-run F3 features with the human pass
+    rate (the paper's Figure 2), as a table and a PNG.
     """
+    import pandas as pd
     from tqdm.auto import tqdm
 
     from ..correlation import best_run_correlation
     from ..features import compute_features
     from ..io import read_human, read_runs, write_table
 
-    runs = read_runs(runs_path, n_levels=n_levels)
+    tables = [read_runs(p, n_levels=n_levels) for p in runs_paths]
+    runs = pd.concat(tables, ignore_index=True) if len(tables) > 1 else tables[0]
+    runs.attrs["source"] = " + ".join(runs_paths)  # errors about the runs name their files
     human = read_human(human_path) if human_path else None
     agents = agents or tuple(sorted(runs["agent"].unique()))
     feature_sets = feature_sets or ("F16", "F3", "F3P")
     best = None if best_run_agent == "self" else best_run_agent
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
-    lines = [f"# Features of `{runs_path}`", ""]
+    lines = [f"# Features of {', '.join(f'`{p}`' for p in runs_paths)}", ""]
     lines += ["| agent | feature set | levels | columns | file |", "|---|---|---|---|---|"]
     jobs = [(a, fs) for a in agents for fs in feature_sets]
     for agent, fs in tqdm(jobs, desc="features", unit="table", disable=len(jobs) < 4):
