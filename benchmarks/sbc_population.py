@@ -21,6 +21,16 @@ every row present after each run, so a partial run still leaves honest partial r
     nice -n 10 python benchmarks/sbc_population.py --replications 100   # the committed run
     python benchmarks/sbc_population.py --replications 2 --quick         # check that it runs
 
+``--scale-precision pilot`` fits each replication with ``kappa_0`` (the observed levels'
+residual scale, see :func:`~sbi_churn.population.bayes_model.population_model`) set to the
+posterior median of the pass precision from a pilot run (one chain, 100 warm-up + 50 draws, at
+``kappa_0 = 100``), as ``BayesianPopulationPredictor(scale_precision="pilot")`` does; a
+number fixes it. ``--seeds`` runs the listed seeds instead of ``1000..1000 + replications - 1``
+(to compare settings on chosen fits; use another ``--out``):
+
+    python benchmarks/sbc_population.py --scale-precision pilot \
+        --seeds 1028,1072,1000,1065,1016,1001,1002,1003 --out benchmarks/results/sbc_pilot_worst
+
 One process has twice stopped after about 51 fits with an LLVM "Cannot allocate memory" error
 while compiling (memory grows from fit to fit; not yet traced). Every finished replication is
 on disk by then, so a shell loop that reruns the command carries on where it stopped:
@@ -52,7 +62,7 @@ from numpyro.diagnostics import effective_sample_size
 from numpyro.infer import MCMC, NUTS, Predictive, init_to_median
 from scipy import stats
 
-from sbi_churn.population.bayes_model import GLOBAL_SITES, population_model
+from sbi_churn.population.bayes_model import GLOBAL_SITES, SCALE_PRECISION, population_model
 from sbi_churn.population.typegrid import TypeGrid
 
 RESULTS = Path(__file__).parent / "results"
@@ -65,7 +75,9 @@ SETTINGS = (
     "ranks",
     "n_skill",
     "max_failures",
+    "scale_precision",
 )
+PILOT_WARMUP, PILOT_DRAWS = 100, 50  # BayesianPopulationPredictor.PILOT_WARMUP / PILOT_DRAWS
 
 
 def scalar_names(n_features: int) -> list[str]:
@@ -111,6 +123,23 @@ class Replicator:
             jit_model_args=True,
         )
         self.prior = Predictive(self.model, num_samples=1)
+        # The pilot's own compiled sampler; kappa_0 is a traced model argument of both, so
+        # neither compiles again for a new replication.
+        self.pilot = MCMC(
+            kernel,
+            num_warmup=PILOT_WARMUP,
+            num_samples=PILOT_DRAWS,
+            num_chains=1,
+            progress_bar=False,
+            jit_model_args=True,
+        )
+
+    def scale_precision(self, seed: int, data: tuple) -> float:
+        """``kappa_0`` for this replication: the setting, or the pilot's median."""
+        if self.args.scale_precision != "pilot":
+            return float(self.args.scale_precision)
+        self.pilot.run(jax.random.PRNGKey(seed + 2), *data, scale_precision=SCALE_PRECISION)
+        return float(np.median(np.asarray(self.pilot.get_samples()["pass_precision"])))
 
     def __call__(self, seed: int) -> dict:
         args = self.args
@@ -123,13 +152,12 @@ class Replicator:
         pass_rate = np.clip(np.asarray(draw["pass_rate_obs"][0], dtype=float), 1e-6, 1 - 1e-6)
         churn_rate = np.asarray(draw["churn_rate_obs"][0], dtype=float) / players
         start = time.process_time()
+        data = (x, None, pass_rate, churn_rate, players)
+        kappa_0 = self.scale_precision(seed, data)
         self.mcmc.run(
             jax.random.PRNGKey(seed + 1),
-            x,
-            None,
-            pass_rate,
-            churn_rate,
-            players,
+            *data,
+            scale_precision=kappa_0,
             extra_fields=("diverging", "num_steps"),
         )
         samples = self.mcmc.get_samples()
@@ -144,6 +172,7 @@ class Replicator:
             "min_bulk_ess": float(np.min(ess)),
             "divergences": int(np.sum(extra["diverging"])),
             "mean_steps": float(np.mean(extra["num_steps"])),
+            "scale_precision": kappa_0,
             "cpu_s": time.process_time() - start,
         }
 
@@ -221,23 +250,48 @@ def main() -> None:
     parser.add_argument("--bins", type=int, default=10)
     parser.add_argument("--n-skill", type=int, default=6)
     parser.add_argument("--max-failures", type=int, default=12)
+    parser.add_argument(
+        "--scale-precision",
+        default="100",
+        help="kappa_0 of the residual scale: a number, or 'pilot' (see above)",
+    )
+    parser.add_argument("--seeds", default=None, help="comma-separated seeds to run instead")
     parser.add_argument("--out", type=Path, default=RESULTS)
     parser.add_argument("--quick", action="store_true", help="tiny budgets, a scratch folder")
     args = parser.parse_args()
+    if args.scale_precision != "pilot":
+        try:
+            args.scale_precision = float(args.scale_precision)
+        except ValueError:
+            parser.error(f"--scale-precision {args.scale_precision!r}: a number or 'pilot'")
     if args.quick:
         args.warmup, args.samples, args.out = 50, 78, Path("/tmp/sbc_quick")
     args.out.mkdir(parents=True, exist_ok=True)
     csv = args.out / "sbc_population_ranks.csv"
     settings_file = args.out / "sbc_population_settings.json"
     settings = {k: getattr(args, k) for k in SETTINGS}
-    if settings_file.exists() and json.loads(settings_file.read_text()) != settings:
+    recorded = json.loads(settings_file.read_text()) if settings_file.exists() else settings
+    recorded.setdefault("scale_precision", SCALE_PRECISION)  # runs before the option had it
+    if recorded != settings:
         raise SystemExit(
             f"{settings_file} records other settings ({settings_file.read_text().strip()}); "
             "rerun with those, or remove the CSV and settings to start over"
         )
     settings_file.write_text(json.dumps(settings) + "\n")
-    done = set(pd.read_csv(csv).seed) if csv.exists() else set()
-    todo = [1000 + r for r in range(args.replications) if 1000 + r not in done]
+    done = set()
+    if csv.exists():
+        table = pd.read_csv(csv)
+        if "scale_precision" not in table:  # rows from before the option: kappa_0 was 100
+            table.insert(table.columns.get_loc("cpu_s"), "scale_precision", SCALE_PRECISION)
+            table.to_csv(csv.with_suffix(".tmp"), index=False)
+            csv.with_suffix(".tmp").replace(csv)
+        done = set(table.seed)
+    seeds = (
+        [int(s) for s in args.seeds.split(",")]
+        if args.seeds
+        else [1000 + r for r in range(args.replications)]
+    )
+    todo = [seed for seed in seeds if seed not in done]
     run = Replicator(args)
     start = time.perf_counter()
     for i, seed in enumerate(todo):

@@ -125,12 +125,22 @@ def save_model(predictor: Any, directory: str | Path, *, arviz_obj: Any = None) 
     meta = {
         "format": FORMAT_VERSION,
         "class": f"{type(predictor).__module__}.{type(predictor).__qualname__}",
-        "params": predictor.get_params(),
+        "params": _stored_params(predictor),
         "feature_names": names,
         "num_chains": int(predictor.mcmc_.num_chains),
     }
     (directory / "model.json").write_text(json.dumps(meta, indent=2) + "\n")
     return directory
+
+
+def _stored_params(predictor: Any) -> dict:
+    """Constructor parameters that rebuild this fit: a ``kappa_0`` the fit chose from the data
+    (``scale_precision="pilot"``) is stored as the number it chose, so loading replays the same
+    model without a pilot run."""
+    params = predictor.get_params()
+    if "scale_precision" in params and hasattr(predictor, "scale_precision_"):
+        params["scale_precision"] = float(predictor.scale_precision_)
+    return params
 
 
 class _ReplayMCMC:

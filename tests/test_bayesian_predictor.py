@@ -287,3 +287,40 @@ def test_the_model_takes_traced_data_as_the_sbc_benchmark_passes_them():
         return log_density(model, (x, None, rates, churn_rate), {}, point)[0]
 
     np.testing.assert_allclose(jax.jit(density)(pass_rate), density(pass_rate), rtol=1e-5)
+
+
+def test_pilot_scale_precision_is_taken_from_the_data_and_stored_as_a_number(tmp_path):
+    import json
+
+    from sbi_churn.model_store import load_model, save_model
+
+    # Pass telemetry with little misfit (kappa_p 3000, 30 x the default kappa_0): the pilot's
+    # posterior median must move kappa_0 well above 100 (a short pilot starting at the prior
+    # median falls short of 3000: about 280 here; it need only be nearer).
+    features, human, _ = simulate_dataset(
+        N_LEVELS, 2, seed=5, grid=TypeGrid(4, 6), truth={"pass_precision": 3000.0}
+    )
+    model = _small_model(
+        num_chains=1,
+        num_warmup=30,
+        num_samples=20,
+        n_skill=4,
+        max_failures=6,
+        scale_precision="pilot",
+    ).fit(features, human)
+    assert model.scale_precision == "pilot"
+    assert model.scale_precision_ > 150.0
+    assert model.model_kwargs_["scale_precision"] == model.scale_precision_
+    stored = save_model(model, tmp_path / "model")
+    params = json.loads((stored / "model.json").read_text())["params"]
+    assert params["scale_precision"] == pytest.approx(model.scale_precision_)
+    loaded = load_model(stored)
+    assert loaded.scale_precision_ == pytest.approx(model.scale_precision_)
+    pd.testing.assert_frame_equal(loaded.predict(features), model.predict(features))
+
+
+@pytest.mark.parametrize("bad", [0.0, -5.0, float("nan"), "auto"])
+def test_bad_scale_precision_is_refused_naming_the_value(bad):
+    features, human, _ = simulate_dataset(6, 2, seed=0, grid=GRID)
+    with pytest.raises(SbiChurnError, match="scale_precision must be a positive number"):
+        _small_model(scale_precision=bad).fit(features, human)

@@ -3,7 +3,8 @@
 ``centred=True`` samples an observed level's residual as ``u_l`` with ``r_l = s_l u_l``
 (site ``difficulty_scaled``); ``centred=False`` as ``eps_l`` with ``r_l = sd_d eps_l`` (site
 ``difficulty_free``). At the same point (``u_l = sd_d eps_l / s_l``) the two log joint
-densities must differ by the change of variables alone, ``sum_l log(s_l / sd_d)``.
+densities must differ by the change of variables alone, ``sum_l log(s_l / sd_d)``, whatever
+the constant ``kappa_0`` in ``s_l`` is (``scale_precision``).
 """
 
 from __future__ import annotations
@@ -33,8 +34,13 @@ GLOBALS = {
 }
 
 
-@pytest.mark.parametrize("pass_precision", [5.0, 100.0, 3000.0])
-def test_scaled_residuals_are_a_change_of_variables_of_the_non_centred_ones(pass_precision):
+@pytest.mark.parametrize(
+    ("pass_precision", "scale_precision"),
+    [(5.0, None), (100.0, None), (3000.0, None), (3000.0, 2500.0), (5.0, 2500.0)],
+)
+def test_scaled_residuals_are_a_change_of_variables_of_the_non_centred_ones(
+    pass_precision, scale_precision
+):
     rng = np.random.default_rng(3)
     features = rng.normal(size=(N_LEVELS, 2))
     pass_rate = rng.uniform(0.01, 0.95, N_LEVELS)  # below the 0.02 clip on purpose
@@ -45,10 +51,13 @@ def test_scaled_residuals_are_a_change_of_variables_of_the_non_centred_ones(pass
     sd_d = params["difficulty_sd"]
 
     p_hat = np.clip(pass_rate, 0.02, 0.98)
-    s_l = (1.0 / sd_d**2 + bayes_model._SCALE_PRECISION * p_hat * (1.0 - p_hat)) ** -0.5
+    kappa_0 = bayes_model.SCALE_PRECISION if scale_precision is None else scale_precision
+    s_l = (1.0 / sd_d**2 + kappa_0 * p_hat * (1.0 - p_hat)) ** -0.5
     args = (features, None, pass_rate, churn_rate)
+    # The default kappa_0 when scale_precision is None, so the default itself is checked too.
+    given = {} if scale_precision is None else {"scale_precision": scale_precision}
     scaled, scaled_trace = log_density(
-        partial(bayes_model.population_model, grid=GRID, centred=True),
+        partial(bayes_model.population_model, grid=GRID, centred=True, **given),
         args,
         {},
         {**params, "difficulty_scaled": sd_d * eps / s_l},

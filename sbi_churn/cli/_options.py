@@ -5,9 +5,26 @@ from __future__ import annotations
 import click
 
 
+class ScalePrecision(click.ParamType):
+    """A positive number or ``pilot`` (``--scale-precision``)."""
+
+    name = "NUMBER|pilot"
+
+    def convert(self, value, param, ctx):
+        if value is None or value == "pilot" or isinstance(value, float):
+            return value
+        try:
+            number = float(value)
+        except ValueError:
+            number = float("nan")
+        if not number > 0 or number == float("inf"):
+            self.fail(f"{value!r} is neither a positive number nor 'pilot'", param, ctx)
+        return number
+
+
 def nuts_options(warmup: int, draws: int):
-    """``--chains --warmup --draws --seed --target-accept --max-tree-depth``, with the command's
-    own warm-up and draw defaults."""
+    """``--chains --warmup --draws --seed --target-accept --max-tree-depth --scale-precision``,
+    with the command's own warm-up and draw defaults."""
     options = [
         click.option("--chains", type=click.IntRange(min=1), default=4, show_default=True),
         click.option("--warmup", type=click.IntRange(min=1), default=warmup, show_default=True),
@@ -27,6 +44,14 @@ def nuts_options(warmup: int, draws: int):
             show_default=True,
             help="NUTS tree depth cap (at most 2^depth - 1 leapfrog steps a draw); a low cap "
             "makes a quick rough fit.",
+        ),
+        click.option(
+            "--scale-precision",
+            type=ScalePrecision(),
+            default=None,
+            help="kappa_0 of the observed levels' residual scale (default 100), or 'pilot' to "
+            "take it from a short pilot run: the same model, better geometry when the pass "
+            "precision is far from 100. Try 'pilot' if the fit reports divergences.",
         ),
     ]
 

@@ -87,6 +87,7 @@ def forecast(
     seed,
     target_accept,
     max_tree_depth,
+    scale_precision,
     position_trend,
     compare,
     out,
@@ -147,6 +148,7 @@ def forecast(
         target_accept=target_accept,
         max_tree_depth=max_tree_depth,
         position_trend=position_trend,
+        scale_precision=scale_precision,
         seed=seed,
     )
     result = forecast_new_levels(
@@ -189,6 +191,8 @@ def forecast(
             f"forecast as if new and checked against their held-back telemetry. "
             f"NUTS {chains} chains x ({warmup} warm-up + {draws} draws), seed {seed}; "
             f"difficulty trend in level position {'on' if position_trend else 'off'}; "
+            f"residual scale kappa_0 {result.bayesian.scale_precision_:.4g}"
+            f"{' (from a pilot run)' if scale_precision == 'pilot' else ''}; "
             f"{interval:.0%} credible intervals. Wall time {wall:.0f} s.",
             "",
             "![forecast](forecast.png)",

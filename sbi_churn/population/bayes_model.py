@@ -24,12 +24,14 @@ its prior. A level with telemetry is sampled as a *data-scaled residual*: its re
 ``r_l = delta_l - a - x_l . beta ~ Normal(0, sd_d)`` (``delta_l`` its marginal difficulty) is
 written ``r_l = s_l u_l`` with ``u_l ~ Normal(0, sd_d / s_l)`` (site ``difficulty_scaled``) and
 
-    s_l = (1 / sd_d^2 + kappa_0 p_l (1 - p_l))^(-1/2),   kappa_0 = 100 (a constant),
+    s_l = (1 / sd_d^2 + kappa_0 p_l (1 - p_l))^(-1/2),   kappa_0 a constant (default 100),
 
 about the posterior sd of ``r_l`` under a Gaussian approximation of the pass-rate likelihood
 (``p_l`` the observed pass rate, clipped to [0.02, 0.98]; 0.5 when there is none), with the
-pass precision held at ``kappa_0``, its prior median. ``difficulty_eps = r_l / sd_d`` is
-recorded for every level. Three reasons:
+pass precision held at ``kappa_0`` (by default 100, its prior median; any positive constant
+or function of the data gives the same model in other coordinates, see
+``scale_precision``). ``difficulty_eps = r_l / sd_d`` is recorded for every level. Three
+reasons:
 
 * the *residual*, not ``delta_l``: a shift of every difficulty together, which a change of
   ``skill_sd`` or of persistence demands (survivors get more skilled), is then a move of ``a``
@@ -50,6 +52,15 @@ with ``kappa_p`` in ``s_l``. Holding it at ``kappa_0`` then took the forecast fi
 benchmark (``sbi-churn forecast``, 4 chains x (250 + 250)) from bulk ESS 33 to 153 for
 ``pass_precision`` (R-hat 1.10 to 1.04), 120 to 234 for ``difficulty_sd``, and from the lowest
 tail ESS 67 to 170, at the same ~33 leapfrog steps per draw (``skill_sd`` went from 177 to 105).
+Where the pass precision is far from ``kappa_0`` the residuals' posterior widths are off by
+``sqrt(kappa_p / kappa_0)`` and NUTS diverges more: in simulation-based calibration (30 levels,
+1 chain x (300 + 300), ``benchmarks/sbc_population.py``) the fits with the most divergences
+had true ``kappa_p`` of 2344, 1723 and 305 (53, 35 and 15 divergences). The predictor's
+``scale_precision="pilot"`` sets ``kappa_0`` from the data, to the posterior median of a short
+pilot run (1 chain x (100 + 50) at ``kappa_0 = 100``). On those 3 fits, the next 2 worst and 3
+others, it took the divergences from 114 to 5 and the median smallest bulk ESS from 16 to 33,
+at about twice the CPU time (the pilot compiles and samples too); the pilot's ``kappa_0``
+ranged over 12-1010 (``benchmarks/results/sbc_pilot_worst/``).
 
     pass_precision  kappa_p ~ LogNormal(log 100, 1.5)
     churn_precision kappa_c ~ LogNormal(log 300, 1.5)
@@ -107,6 +118,7 @@ from .typegrid import DEFAULT_GRID, PopulationParams, TypeGrid, level_rates
 __all__ = [
     "GLOBAL_SITES",
     "POPULATION_SITES",
+    "SCALE_PRECISION",
     "TRUE_PARAMS",
     "churn_observation",
     "observation_distributions",
@@ -139,7 +151,7 @@ GLOBAL_SITES = (
 """Every parameter that is not per level (``difficulty_coef`` has one entry per feature)."""
 
 _RATE_FLOOR = 1e-6  # keeps Beta shapes positive where the mean field is numerically 0 or 1
-_SCALE_PRECISION = 100.0  # kappa_0 of the residuals' scale s_l: the pass precision's prior median
+SCALE_PRECISION = 100.0  # default kappa_0 of the residuals' scale s_l: kappa_p's prior median
 
 
 def skill_scale(skill_sd):
@@ -190,6 +202,7 @@ def population_model(
     *,
     grid: TypeGrid = DEFAULT_GRID,
     centred: bool = True,
+    scale_precision: float = SCALE_PRECISION,
 ):
     """NumPyro model of per-level pass and churn rates (see the module docstring for the math).
 
@@ -212,6 +225,10 @@ def population_model(
         the module docstring) rather than non-centred ``eps_l``; unobserved levels are always
         non-centred (site ``difficulty_free``). ``difficulty_eps`` is recorded for every level
         either way. The two parameterisations are the same model.
+    scale_precision:
+        ``kappa_0`` of the residuals' scale ``s_l`` (positive). A constant or any function of
+        the data (not of the parameters): the model is the same whatever it is, only NUTS's
+        geometry changes; it works best near the pass precision's posterior.
     """
     features = jnp.asarray(features)
     n_levels, n_features = features.shape
@@ -231,7 +248,7 @@ def population_model(
     if observed.any():
         idx = np.flatnonzero(observed)
         info = jnp.asarray(_pass_information(pass_rate, observed_levels, idx), dtype=mean_d.dtype)
-        s_l = 1.0 / jnp.sqrt(1.0 / sd_d**2 + _SCALE_PRECISION * info)
+        s_l = 1.0 / jnp.sqrt(1.0 / sd_d**2 + scale_precision * info)
         with numpyro.plate("centred_level", idx.size):
             scaled = numpyro.sample("difficulty_scaled", dist.Normal(0.0, sd_d / s_l))
         resid = s_l * scaled

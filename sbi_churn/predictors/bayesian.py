@@ -106,11 +106,23 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         level's difficulty drifts along the sequence; without the covariate a new level's
         residual is centred on 0, with it on the trend of the levels before it. Position is
         the slot, not the level: a level moved by :meth:`what_if` takes its new position.
+    scale_precision:
+        ``kappa_0`` of the observed levels' residual scale (see
+        :func:`~sbi_churn.population.bayes_model.population_model`): ``None`` for the model's
+        default (:data:`~sbi_churn.population.bayes_model.SCALE_PRECISION`, 100), a positive
+        number, or ``"pilot"`` for the posterior median of the pass precision from a short
+        pilot run (one chain, :attr:`PILOT_WARMUP` warm-up + :attr:`PILOT_DRAWS` draws, at
+        the default ``kappa_0``). The model is the same either way; the pilot costs one more
+        compile and a short run, and helps where the pass precision is far from 100. The
+        value used is ``scale_precision_``.
     seed:
         Seed of the sampler and of the predictive draws.
     progress_bar:
         Show NumPyro's progress bar.
     """
+
+    PILOT_WARMUP = 100
+    PILOT_DRAWS = 50
 
     def __init__(
         self,
@@ -124,6 +136,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         max_tree_depth: int = 8,
         chain_method: str = "auto",
         position_trend: bool = False,
+        scale_precision: float | str | None = None,
         seed: int = 0,
         progress_bar: bool = False,
     ) -> None:
@@ -137,6 +150,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         self.max_tree_depth = max_tree_depth
         self.chain_method = chain_method
         self.position_trend = position_trend
+        self.scale_precision = scale_precision
         self.seed = seed
         self.progress_bar = progress_bar
 
@@ -146,7 +160,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         import jax
         from numpyro.infer import MCMC, NUTS, init_to_median
 
-        from ..population.bayes_model import population_model
+        from ..population.bayes_model import SCALE_PRECISION, population_model
 
         method = choose_chain_method(self.num_chains, self.chain_method)
         raw = features.to_numpy(dtype=float)
@@ -159,24 +173,42 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
             self.coefficient_names_.append("level position")
         self.observed_ = _check_rates(human)
         self.observed_levels_ = self.observed_.index.to_numpy()
+        kappa_0 = _check_scale_precision(
+            SCALE_PRECISION if self.scale_precision is None else self.scale_precision
+        )
         self.model_kwargs_ = self._model_kwargs(self._standardise(raw))
-        kernel = NUTS(
-            population_model,
-            dense_mass=_mass_structure(self.dense_mass),
-            target_accept_prob=self.target_accept,
-            max_tree_depth=self.max_tree_depth,
-            # Prior medians (eps = 0) start every chain in the bulk; NumPyro's default, uniform
-            # on (-2, 2) in the unconstrained space, starts precisions at e^-2 and wastes warm-up.
-            init_strategy=init_to_median(num_samples=15),
-        )
-        self.mcmc_ = MCMC(
-            kernel,
-            num_warmup=self.num_warmup,
-            num_samples=self.num_samples,
-            num_chains=self.num_chains,
-            chain_method=method,
-            progress_bar=self.progress_bar,
-        )
+
+        def sampler(warmup: int, draws: int, chains: int, chain_method: str) -> MCMC:
+            kernel = NUTS(
+                population_model,
+                dense_mass=_mass_structure(self.dense_mass),
+                target_accept_prob=self.target_accept,
+                max_tree_depth=self.max_tree_depth,
+                # Prior medians (eps = 0) start every chain in the bulk; NumPyro's default,
+                # uniform on (-2, 2) unconstrained, starts precisions at e^-2 and wastes warm-up.
+                init_strategy=init_to_median(num_samples=15),
+            )
+            return MCMC(
+                kernel,
+                num_warmup=warmup,
+                num_samples=draws,
+                num_chains=chains,
+                chain_method=chain_method,
+                progress_bar=self.progress_bar,
+            )
+
+        if kappa_0 == "pilot":
+            # A function of the data alone (and the seed), so the posterior is unchanged.
+            pilot = sampler(self.PILOT_WARMUP, self.PILOT_DRAWS, 1, "sequential")
+            pilot.run(
+                jax.random.PRNGKey(self.seed + 1),
+                **self.model_kwargs_,
+                scale_precision=SCALE_PRECISION,
+            )
+            kappa_0 = float(np.median(np.asarray(pilot.get_samples()["pass_precision"])))
+        self.scale_precision_ = kappa_0
+        self.model_kwargs_["scale_precision"] = kappa_0
+        self.mcmc_ = sampler(self.num_warmup, self.num_samples, self.num_chains, method)
         self.mcmc_.run(
             jax.random.PRNGKey(self.seed),
             extra_fields=("diverging", "num_steps", "energy"),  # energy: E-BFMI
@@ -287,6 +319,19 @@ def _mass_structure(dense_mass: bool | str) -> bool | list[tuple[str, ...]]:
     if isinstance(dense_mass, bool):
         return dense_mass
     raise SbiChurnError(f"dense_mass must be True, False or 'globals'; got {dense_mass!r}")
+
+
+def _check_scale_precision(value: float | str) -> float | str:
+    """``"pilot"`` or a positive finite float, else an error naming the value."""
+    if value == "pilot":
+        return value
+    try:
+        kappa_0 = float(value)
+    except (TypeError, ValueError):
+        kappa_0 = float("nan")
+    if not (np.isfinite(kappa_0) and kappa_0 > 0):
+        raise SbiChurnError(f"scale_precision must be a positive number or 'pilot'; got {value!r}")
+    return kappa_0
 
 
 def _to_host(arrays: dict) -> dict[str, np.ndarray]:
