@@ -247,8 +247,8 @@ def _warnings(report: DiagnosticsReport) -> list[str]:
             f"{n} divergent transition{'s' if n > 1 else ''} ({n / total:.2%} of draws, per "
             f"chain {report.divergences.tolist()}): the sampler met curvature it cannot "
             "follow, so the posterior is biased where it diverged. Raise target_accept "
-            "(e.g. 0.95) for smaller steps; for the population model also try "
-            "--scale-precision pilot (the residuals' scale from the data, the same model); "
+            "(e.g. 0.95) for smaller steps; in the population model, if pass_precision is "
+            "far from 100, set --scale-precision near it or to 'pilot' (the same model); "
             "if divergences remain, reparameterise the hierarchical scales (non-centred) or "
             "tighten their priors."
         )

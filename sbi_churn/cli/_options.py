@@ -51,7 +51,8 @@ def nuts_options(warmup: int, draws: int):
             default=None,
             help="kappa_0 of the observed levels' residual scale (default 100), or 'pilot' to "
             "take it from a short pilot run: the same model, better geometry when the pass "
-            "precision is far from 100. Try 'pilot' if the fit reports divergences.",
+            "precision is far from 100 (the pilot can double the fit time). Try it if the fit "
+            "diverges and pass_precision is far from 100.",
         ),
     ]
 

@@ -112,9 +112,12 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         default (:data:`~sbi_churn.population.bayes_model.SCALE_PRECISION`, 100), a positive
         number, or ``"pilot"`` for the posterior median of the pass precision from a short
         pilot run (one chain, :attr:`PILOT_WARMUP` warm-up + :attr:`PILOT_DRAWS` draws, at
-        the default ``kappa_0``). The model is the same either way; the pilot costs one more
-        compile and a short run, and helps where the pass precision is far from 100. The
-        value used is ``scale_precision_``.
+        the default ``kappa_0``). The model is the same either way. The pilot helps where the
+        pass precision is far from 100 (on such simulated fits it removed most divergences)
+        but costs a compile and 150 iterations before the step size and mass matrix adapt:
+        on the bundled forecast (134 levels, pass precision about 120) it took the fit from
+        142 s to 343 s for no gain in ESS. Use it when a fit diverges and its
+        ``pass_precision`` is far from 100. The value used is ``scale_precision_``.
     seed:
         Seed of the sampler and of the predictive draws.
     progress_bar:
