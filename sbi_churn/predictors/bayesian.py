@@ -116,8 +116,9 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         pass precision is far from 100 (on such simulated fits it removed most divergences)
         but costs a compile and 150 iterations before the step size and mass matrix adapt:
         on the bundled forecast (134 levels, pass precision about 120) it took the fit from
-        142 s to 343 s for no gain in ESS. Use it when a fit diverges and its
-        ``pass_precision`` is far from 100. The value used is ``scale_precision_``.
+        142 s to 343 s, the smallest bulk ESS of a global 156 against 159. Use it when a fit
+        diverges and its ``pass_precision`` is far from 100. The value used is
+        ``scale_precision_``.
     seed:
         Seed of the sampler and of the predictive draws.
     progress_bar:
