@@ -79,6 +79,7 @@ class ReproductionSettings:
     draws: int = 500
     target_accept: float = 0.85
     max_tree_depth: int = 8
+    scale_precision: float | str | None = None  # BayesianPopulationPredictor's; None: 100
     grid_skill: int = 12
     grid_failures: int = 30
     extended_seeds: int = 5
@@ -216,6 +217,7 @@ def make_predictors(settings: ReproductionSettings) -> dict:
             num_samples=settings.draws,
             target_accept=settings.target_accept,
             max_tree_depth=settings.max_tree_depth,
+            scale_precision=settings.scale_precision,
             n_skill=settings.grid_skill,
             max_failures=settings.grid_failures,
             seed=settings.seed,
