@@ -62,8 +62,10 @@ from numpyro.diagnostics import effective_sample_size
 from numpyro.infer import MCMC, NUTS, Predictive, init_to_median
 from scipy import stats
 
+from sbi_churn.errors import SbiChurnError
 from sbi_churn.population.bayes_model import GLOBAL_SITES, SCALE_PRECISION, population_model
 from sbi_churn.population.typegrid import TypeGrid
+from sbi_churn.predictors.bayesian import BayesianPopulationPredictor, check_scale_precision
 
 RESULTS = Path(__file__).parent / "results"
 SETTINGS = (
@@ -77,7 +79,6 @@ SETTINGS = (
     "max_failures",
     "scale_precision",
 )
-PILOT_WARMUP, PILOT_DRAWS = 100, 50  # BayesianPopulationPredictor.PILOT_WARMUP / PILOT_DRAWS
 
 
 def scalar_names(n_features: int) -> list[str]:
@@ -127,8 +128,8 @@ class Replicator:
         # neither compiles again for a new replication.
         self.pilot = MCMC(
             kernel,
-            num_warmup=PILOT_WARMUP,
-            num_samples=PILOT_DRAWS,
+            num_warmup=BayesianPopulationPredictor.PILOT_WARMUP,
+            num_samples=BayesianPopulationPredictor.PILOT_DRAWS,
             num_chains=1,
             progress_bar=False,
             jit_model_args=True,
@@ -137,7 +138,7 @@ class Replicator:
     def scale_precision(self, seed: int, data: tuple) -> float:
         """``kappa_0`` for this replication: the setting, or the pilot's median."""
         if self.args.scale_precision != "pilot":
-            return float(self.args.scale_precision)
+            return self.args.scale_precision
         self.pilot.run(jax.random.PRNGKey(seed + 2), *data, scale_precision=SCALE_PRECISION)
         return float(np.median(np.asarray(self.pilot.get_samples()["pass_precision"])))
 
@@ -259,11 +260,18 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=RESULTS)
     parser.add_argument("--quick", action="store_true", help="tiny budgets, a scratch folder")
     args = parser.parse_args()
-    if args.scale_precision != "pilot":
-        try:
-            args.scale_precision = float(args.scale_precision)
-        except ValueError:
-            parser.error(f"--scale-precision {args.scale_precision!r}: a number or 'pilot'")
+    try:
+        args.scale_precision = check_scale_precision(args.scale_precision)
+    except SbiChurnError as exc:
+        parser.error(f"--scale-precision: {exc}")
+    try:
+        seeds = (
+            [int(s) for s in args.seeds.split(",")]
+            if args.seeds
+            else [1000 + r for r in range(args.replications)]
+        )
+    except ValueError:
+        parser.error(f"--seeds {args.seeds!r}: comma-separated integers, e.g. 1028,1072")
     if args.quick:
         args.warmup, args.samples, args.out = 50, 78, Path("/tmp/sbc_quick")
     args.out.mkdir(parents=True, exist_ok=True)
@@ -286,11 +294,6 @@ def main() -> None:
             table.to_csv(csv.with_suffix(".tmp"), index=False)
             csv.with_suffix(".tmp").replace(csv)
         done = set(table.seed)
-    seeds = (
-        [int(s) for s in args.seeds.split(",")]
-        if args.seeds
-        else [1000 + r for r in range(args.replications)]
-    )
     todo = [seed for seed in seeds if seed not in done]
     run = Replicator(args)
     start = time.perf_counter()

@@ -11,15 +11,15 @@ class ScalePrecision(click.ParamType):
     name = "NUMBER|pilot"
 
     def convert(self, value, param, ctx):
-        if value is None or value == "pilot" or isinstance(value, float):
-            return value
+        if value is None:
+            return None
+        from ..errors import SbiChurnError
+        from ..predictors.bayesian import check_scale_precision
+
         try:
-            number = float(value)
-        except ValueError:
-            number = float("nan")
-        if not number > 0 or number == float("inf"):
+            return check_scale_precision(value)
+        except SbiChurnError:
             self.fail(f"{value!r} is neither a positive number nor 'pilot'", param, ctx)
-        return number
 
 
 def nuts_options(warmup: int, draws: int):

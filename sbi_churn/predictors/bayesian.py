@@ -44,7 +44,7 @@ from ..errors import SbiChurnError, TableError
 from .base import RatePredictor
 from .bayes_predictive import PredictiveMixin
 
-__all__ = ["BayesianPopulationPredictor", "choose_chain_method"]
+__all__ = ["BayesianPopulationPredictor", "check_scale_precision", "choose_chain_method"]
 
 
 def choose_chain_method(num_chains: int, requested: str = "auto") -> str:
@@ -177,7 +177,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
             self.coefficient_names_.append("level position")
         self.observed_ = _check_rates(human)
         self.observed_levels_ = self.observed_.index.to_numpy()
-        kappa_0 = _check_scale_precision(
+        kappa_0 = check_scale_precision(
             SCALE_PRECISION if self.scale_precision is None else self.scale_precision
         )
         self.model_kwargs_ = self._model_kwargs(self._standardise(raw))
@@ -325,8 +325,9 @@ def _mass_structure(dense_mass: bool | str) -> bool | list[tuple[str, ...]]:
     raise SbiChurnError(f"dense_mass must be True, False or 'globals'; got {dense_mass!r}")
 
 
-def _check_scale_precision(value: float | str) -> float | str:
-    """``"pilot"`` or a positive finite float, else an error naming the value."""
+def check_scale_precision(value: float | str) -> float | str:
+    """``"pilot"`` or a positive finite float, else an error naming the value (the one rule
+    for ``scale_precision``, used by the predictor, the CLI and the SBC benchmark)."""
     if value == "pilot":
         return value
     try:
