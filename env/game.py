@@ -144,6 +144,10 @@ class BlastGame:
         rows = self.height - (np.arange(N_ACTIONS) // GRID + 0.5) * self.height / GRID
         self.tap_points = np.stack([cols, rows], axis=1)  # (1024, 2) px
         self._tap_points_x2 = -2.0 * self.tap_points
+        self._cell_sign = np.array([1.0, -1.0])
+        self._cell_offset = np.array([0.0, self.height])
+        self._cell_extent = np.array([self.width, self.height])
+        self._item_index = np.arange(self.n_items)
         self._weights_cdf = np.cumsum(lv.spawn_weights) / sum(lv.spawn_weights)
         self._goal_color = np.array(
             [lv.colors.index(g.color) if g.type == "color" else -1 for g in lv.goals]
@@ -320,13 +324,21 @@ class BlastGame:
         labels = self.group_labels()
         targets = self.target_mask()
         target = np.flatnonzero(targets)
-        key = np.where(labels[target] >= 0, labels[target], target)  # group label or booster id
+        owner = np.where(labels >= 0, labels, self._item_index)  # group label or booster id
+        key = owner[target]
         cells = self._cell_of(self.pos[target])
         hit = self._nearest(self._tap_points_x2[cells])
-        hit_key = np.where(labels[hit] >= 0, labels[hit], hit)
-        ok = hit_key == key
-        keys, first = np.unique(key[ok], return_index=True)
-        cells_ok, hit_ok = cells[ok][first], hit[ok][first]
+        ok = owner[hit] == key
+        # The first ok target of each key (targets come in item order): np.unique's
+        # return_index without its Python wrapper.
+        ok_at = np.flatnonzero(ok)
+        by_key = ok_at[np.argsort(key[ok_at], kind="stable")]
+        sorted_keys = key[by_key]
+        new_key = np.empty(len(by_key), dtype=bool)
+        new_key[:1] = True
+        np.not_equal(sorted_keys[1:], sorted_keys[:-1], out=new_key[1:])
+        first = by_key[new_key]
+        keys, cells_ok, hit_ok = key[first], cells[first], hit[first]
         missing = ~ok & ~targets[hit]
         if missing.any():
             covered = np.zeros(self.n_items, dtype=bool)
@@ -348,12 +360,17 @@ class BlastGame:
         return cells_ok[order], hit_ok[order]
 
     def _cell_of(self, points: np.ndarray) -> np.ndarray:
+        """Grid cell ``(m,)`` of each point ``(m, 2)`` px: column ``x / width * 32``, row
+        ``(height - y) / height * 32``, both clamped to the grid, computed for both axes at
+        once (the same operations per element, so the same cells)."""
+        flipped = points * self._cell_sign
+        flipped += self._cell_offset  # (x, height - y)
+        flipped /= self._cell_extent
+        flipped *= GRID
+        rc = flipped.astype(np.int64)
         # minimum/maximum: np.clip's Python overhead is most of its cost on 80 values.
-        col = (points[:, 0] / self.width * GRID).astype(np.int64)
-        row = ((self.height - points[:, 1]) / self.height * GRID).astype(np.int64)
-        col = np.minimum(np.maximum(col, 0), GRID - 1)
-        row = np.minimum(np.maximum(row, 0), GRID - 1)
-        return row * GRID + col
+        np.minimum(np.maximum(rc, 0, out=rc), GRID - 1, out=rc)
+        return rc[:, 1] * GRID + rc[:, 0]
 
     def resolve_tap(self, action: int) -> tuple[int, bool]:
         """The item a tap acts on, and whether the tap missed (snapped to the nearest target)."""
