@@ -47,7 +47,7 @@ def _board(level: Level, width: float, height: float):
     pos = pile.settle(pos, INITIAL)
     bubbles = np.flatnonzero(kind == fx.BUBBLE)
     for _ in range(50):
-        labels = fx.touching_groups(fx.touching_pairs(pos), kind, color)
+        labels = fx.group_labels(pos, kind, color)
         if (labels >= 0).any() or len(bubbles) < 2:
             break
         color[bubbles] = color[rng.permutation(bubbles)]

@@ -36,7 +36,9 @@ __all__ = [
     "ROCKET",
     "blast",
     "booster_for",
+    "group_labels",
     "touched_by",
+    "touching",
     "touching_groups",
     "touching_pairs",
 ]
@@ -94,6 +96,14 @@ def _upper_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
     return i, j
 
 
+@lru_cache(maxsize=64)
+def _negative_codes(n: int) -> np.ndarray:
+    """``-1, -2, ..., -n``, read-only."""
+    codes = -1 - np.arange(n)
+    codes.setflags(write=False)
+    return codes
+
+
 def touching_pairs(pos: np.ndarray) -> np.ndarray:
     """All pairs ``(p, 2)`` of items at most :data:`TOUCH` apart, ``i < j``, row-major.
 
@@ -111,17 +121,55 @@ def touching_groups(pairs: np.ndarray, kind: np.ndarray, color: np.ndarray) -> n
     """Group label per item ``(n,)``: bubbles in a same-colour touching group of >= 2 share a
     label (the group's lowest item index); every other item has label -1. ``pairs`` from
     :func:`touching_pairs`."""
-    n = len(kind)
-    labels = np.full(n, -1, dtype=np.int64)
     i, j = pairs[:, 0], pairs[:, 1]
-    keep = (kind[i] == BUBBLE) & (kind[j] == BUBBLE) & (color[i] == color[j])
-    if not keep.any():
+    code = _group_code(kind, color)
+    keep = code[i] == code[j]
+    return _labels(len(kind), i[keep], j[keep])
+
+
+def group_labels(pos: np.ndarray, kind: np.ndarray, color: np.ndarray) -> np.ndarray:
+    """``touching_groups(touching_pairs(pos), kind, color)`` without the touching pairs of
+    different colours or kinds: only the pairs of equal :func:`_group_code` are measured (a
+    fifth of them on a five-colour board), the same labels for less work."""
+    n = len(kind)
+    i, j = _upper_pairs(n)
+    code = _group_code(kind, color)
+    same = code[i] == code[j]
+    i, j = i[same], j[same]
+    x, y = pos[:, 0], pos[:, 1]
+    dx = x[i] - x[j]
+    dy = y[i] - y[j]
+    near = dx * dx + dy * dy <= TOUCH2
+    return _labels(n, i[near], j[near])
+
+
+def _group_code(kind: np.ndarray, color: np.ndarray) -> np.ndarray:
+    """One code per item: a bubble's colour, or a negative number of its own for any other
+    item, so two touching items belong to one group exactly when their codes are equal."""
+    return np.where(kind == BUBBLE, color, _negative_codes(len(kind)))
+
+
+def _labels(n: int, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """Group labels ``(n,)`` from the same-group touching edges ``(i, j)``: each component's
+    lowest item where it has >= 2 items, -1 elsewhere."""
+    labels = np.full(n, -1, dtype=np.int64)
+    if len(i) == 0:
         return labels
-    comp = _components(n, i[keep], j[keep])
+    comp = _components(n, i, j)
     sizes = np.bincount(comp, minlength=n)
     in_group = sizes[comp] >= 2
     labels[in_group] = comp[in_group]
     return labels
+
+
+def touching(pos: np.ndarray, members: np.ndarray) -> np.ndarray:
+    """``touched_by(touching_pairs(pos), members)`` without the pairs, for a connected group
+    (every member touches another): items within :data:`TOUCH` of a member, the members
+    included; the same squared distances as :func:`touching_pairs`."""
+    m = pos[members]
+    dx = pos[:, 0] - m[:, 0, None]
+    dy = pos[:, 1] - m[:, 1, None]
+    return np.logical_or.reduce(dx * dx + dy * dy <= TOUCH2, axis=0)
 
 
 def touched_by(pairs: np.ndarray, members: np.ndarray) -> np.ndarray:

@@ -44,6 +44,10 @@ __all__ = [
 N_ACTIONS = 1024
 GRID = 32
 
+# The reductions' ufuncs, called directly: ndarray.sum/.max/.any go through a Python wrapper
+# (numpy's _methods) that costs about as much as the reduction itself on a board's ~80 items.
+_add, _max, _any = np.add.reduce, np.maximum.reduce, np.logical_or.reduce
+
 
 class GameOverError(SbiChurnError, RuntimeError):
     """A move was asked of a game that has ended; start a new one (or ``reset``)."""
@@ -154,6 +158,8 @@ class BlastGame:
         )
         self._goal_type = [g.type for g in lv.goals]
         self._goal_count = np.array([g.count for g in lv.goals])
+        self._goal_count_list = [int(g.count) for g in lv.goals]
+        self._n_colors = len(lv.colors)
         self.goals_required = int(self._goal_count.sum())
         self.reset(seed)
 
@@ -224,7 +230,7 @@ class BlastGame:
     @property
     def goals_cleared(self) -> int:
         """Goal units done, each goal capped at its count."""
-        return int(np.minimum(self.progress, self._goal_count).sum())
+        return sum(map(min, self.progress.tolist(), self._goal_count_list))
 
     @property
     def goal_counts(self) -> np.ndarray:
@@ -243,6 +249,10 @@ class BlastGame:
     @property
     def touching_pairs(self) -> np.ndarray:
         """``(k, 2)`` index pairs of items in contact on the current board (read-only)."""
+        self.group_labels()
+        if self._pairs is None:
+            self._pairs = fx.touching_pairs(self.pos)
+            self._pairs.setflags(write=False)
         return self._pairs
 
     def goal_demand(self) -> GoalDemand:
@@ -269,8 +279,8 @@ class BlastGame:
     def group_labels(self) -> np.ndarray:
         """Per item ``(n,)``: its touching group's label (>= 0) or -1 (cached per state)."""
         if self._labels is None:
-            self._pairs = fx.touching_pairs(self.pos)
-            self._labels = fx.touching_groups(self._pairs, self.kind, self.color)
+            self._pairs = None  # measured when a move or a policy needs them
+            self._labels = fx.group_labels(self.pos, self.kind, self.color)
             self._taps = self._targets = None
         return self._labels
 
@@ -289,14 +299,14 @@ class BlastGame:
         if self._labels is not None and self._taps is not None:
             return int(self._taps[action])
         score = self._tap_points_x2[action] @ self.pos.T
-        score += (self.pos * self.pos).sum(1)
+        score += _add(self.pos * self.pos, axis=1)
         return int(score.argmin())
 
     def _nearest(self, points_x2: np.ndarray) -> np.ndarray:
         """Nearest item to each point, given ``-2 * points`` ``(m, 2)``: argmin of
         ``|p|^2 - 2 t.p`` by one small matrix product (3x faster than a k-d tree here)."""
         score = points_x2 @ self.pos.T
-        score += (self.pos * self.pos).sum(1)
+        score += _add(self.pos * self.pos, axis=1)
         return score.argmin(axis=1)
 
     def target_mask(self) -> np.ndarray:
@@ -323,7 +333,7 @@ class BlastGame:
         """:meth:`legal_actions` and, for each, the item ``(m,)`` its tap acts on."""
         labels = self.group_labels()
         targets = self.target_mask()
-        target = np.flatnonzero(targets)
+        target = targets.nonzero()[0]
         owner = np.where(labels >= 0, labels, self._item_index)  # group label or booster id
         key = owner[target]
         cells = self._cell_of(self.pos[target])
@@ -331,8 +341,8 @@ class BlastGame:
         ok = owner[hit] == key
         # The first ok target of each key (targets come in item order): np.unique's
         # return_index without its Python wrapper.
-        ok_at = np.flatnonzero(ok)
-        by_key = ok_at[np.argsort(key[ok_at], kind="stable")]
+        ok_at = ok.nonzero()[0]
+        by_key = ok_at[key[ok_at].argsort(kind="stable")]
         sorted_keys = key[by_key]
         new_key = np.empty(len(by_key), dtype=bool)
         new_key[:1] = True
@@ -340,11 +350,11 @@ class BlastGame:
         first = by_key[new_key]
         keys, cells_ok, hit_ok = key[first], cells[first], hit[first]
         missing = ~ok & ~targets[hit]
-        if missing.any():
+        if _any(missing):
             covered = np.zeros(self.n_items, dtype=bool)
             covered[keys] = True
             missing &= ~covered[key]
-        if missing.any():  # taps that miss every target snap to the nearest target
+        if _any(missing):  # taps that miss every target snap to the nearest target
             d = self._tap_points_x2[cells[missing]] @ self.pos[target].T
             d += (self.pos[target] ** 2).sum(1)
             snapped = target[d.argmin(axis=1)]
@@ -356,7 +366,7 @@ class BlastGame:
         if len(cells_ok) == 0 and len(target):  # every target's own cell hits another one
             cell = int(cells[0])
             cells_ok, hit_ok = np.array([cell]), np.array([self.resolve_tap(cell)[0]])
-        order = np.argsort(cells_ok)
+        order = cells_ok.argsort()
         return cells_ok[order], hit_ok[order]
 
     def _cell_of(self, points: np.ndarray) -> np.ndarray:
@@ -375,7 +385,7 @@ class BlastGame:
     def resolve_tap(self, action: int) -> tuple[int, bool]:
         """The item a tap acts on, and whether the tap missed (snapped to the nearest target)."""
         targets = self.target_mask()
-        d2 = ((self.pos - self.tap_points[action]) ** 2).sum(-1)
+        d2 = _add((self.pos - self.tap_points[action]) ** 2, axis=-1)
         nearest = int(d2.argmin())
         if targets[nearest]:
             return nearest, False
@@ -385,7 +395,7 @@ class BlastGame:
     def step(self, action: int) -> tuple[float, bool, dict]:
         """Play one move (a tap ``0..1023``); return ``(reward, done, info)``."""
         reward, info, remove = self._move(action)
-        self._respawn(np.flatnonzero(remove))
+        self._respawn(remove)
         self.pos = self.pile.settle(self.pos, FIDELITIES[self.fidelity])
         info["settle_steps"] = self.pile.steps_taken
         self._labels = None
@@ -426,13 +436,13 @@ class BlastGame:
         if kind[t] == fx.BUBBLE:
             labels = self.group_labels()  # cached: resolve_tap computed them
             members = labels == labels[t]
-            near = fx.touched_by(self._pairs, members)
+            near = fx.touching(pos, members)  # a group's members touch each other
             popped = members | (near & (kind == fx.BALLOON) & (color == color[t]))
             crate_hit = near & (kind == fx.CRATE)
             made = fx.booster_for(np.count_nonzero(members))
             removed = popped
         else:
-            hit, fired = fx.blast(pos, kind, color, self.aux, self._pairs, t)
+            hit, fired = fx.blast(pos, kind, color, self.aux, self.touching_pairs, t)
             popped = hit & ((kind == fx.BUBBLE) | (kind == fx.BALLOON))
             crate_hit = hit & (kind == fx.CRATE)
             # Bubbles, balloons and the fired boosters; a crate goes only when broken below.
@@ -445,11 +455,17 @@ class BlastGame:
         popped_balloons = popped & (kind == fx.BALLOON)
         n_broken = np.count_nonzero(broken)
         n_balloons = np.count_nonzero(popped_balloons)
-        progress, goal_count = self.progress, self._goal_count
-        before = int(np.minimum(progress, goal_count).sum())
+        progress = self.progress
+        # A level has a handful of goals: Python ints over them beat numpy calls.
+        counts = self._goal_count_list
+        done_before = progress.tolist()
+        before = sum(map(min, done_before, counts))
+        by_color = None
         for g, gtype in enumerate(self._goal_type):
             if gtype == "color":
-                progress[g] += np.count_nonzero(popped_bubbles & (color == self._goal_color[g]))
+                if by_color is None:
+                    by_color = np.bincount(color[popped_bubbles], minlength=self._n_colors)
+                progress[g] += by_color[self._goal_color[g]]
             elif gtype == "crate":
                 progress[g] += n_broken
             else:
@@ -470,12 +486,13 @@ class BlastGame:
             info["booster_made"] = fx.KIND_NAMES[made]
         info["settle_steps"] = info["reshuffles"] = 0  # set by step(), after the settle
         self.moves_used += 1
-        cleared = self.goals_cleared - before
+        after = sum(map(min, progress.tolist(), counts))
+        cleared = after - before
         w = self.reward_weights
         reward = w.move + w.goal_progress * cleared / self.goals_required
         reward += w.obstacle * (info["crates_hit"] + info["balloons_popped"])
         if cleared or info["crates_hit"] or info["balloons_popped"]:
-            self.passed = bool((self.progress >= self._goal_count).all())
+            self.passed = after == self.goals_required  # every goal met (each capped at its count)
         if self.passed:
             reward += w.win + w.win_moves_left * self.moves_left / self.move_budget
             self.done = True
@@ -485,27 +502,27 @@ class BlastGame:
         info["goal_progress"] = cleared
         return float(reward), info, remove
 
-    def _respawn(self, slots: np.ndarray) -> None:
-        """Turn removed items into new bubbles stacked on top of their columns."""
+    def _respawn(self, remove: np.ndarray) -> None:
+        """Turn the removed items (mask ``remove`` ``(n,)``) into new bubbles stacked on top of
+        their columns."""
+        slots = remove.nonzero()[0]
         k = len(slots)
         if k == 0:
             return
         rng, pos = self.rng, self.pos
-        self.color[slots] = np.searchsorted(self._weights_cdf, rng.random(k), "right")
+        self.color[slots] = self._weights_cdf.searchsorted(rng.random(k), "right")
         jitter = rng.uniform(-0.15 * RADIUS, 0.15 * RADIUS, k)
         self.kind[slots], self.hp[slots], self.aux[slots] = fx.BUBBLE, 0, 0
-        staying = np.ones(self.n_items, dtype=bool)
-        staying[slots] = False
-        stay = pos[staying]
+        stay = pos[~remove]
         old = pos[slots]
-        by_height = np.argsort(old[:, 1], kind="stable")
+        by_height = old[:, 1].argsort(kind="stable")
         order = slots[by_height]
         xs = np.minimum(np.maximum(old[by_height, 0] + jitter, RADIUS), self.width - RADIUS)
         # Highest staying item within 1.8 R of each new column, then stack the new items in
         # order on top of it and of each other (the same maxima a one-by-one scan finds).
         reach = 1.8 * RADIUS
         window = np.abs(stay[:, 0] - xs[:, None]) < reach
-        tops = np.where(window, stay[:, 1], -np.inf).max(axis=1, initial=-np.inf)
+        tops = _max(np.where(window, stay[:, 1], -np.inf), axis=1, initial=-np.inf)
         placed: list[tuple[float, float]] = []
         for x, top in zip(xs.tolist(), tops.tolist(), strict=True):
             for px, py in placed:
@@ -519,7 +536,7 @@ class BlastGame:
     def _reshuffle_until_playable(self) -> int:
         """Shuffle bubble colours (no move spent) until a target exists; return how many times."""
         shuffles = 0
-        while not self.target_mask().any():
+        while not _any(self.target_mask()):
             bubbles = np.flatnonzero(self.kind == fx.BUBBLE)
             shuffles += 1
             if shuffles <= 20:

@@ -33,6 +33,7 @@ FRICTION = 1.0  # high friction locks piles, halving settle steps against 0.3
 WALL = 2 * RADIUS  # px, half-thickness of the floor and side walls
 PURGE_STEPS = 1  # collision_persistence = 1: one separated step empties the contact cache
 _F = pb.BodyFields
+_max, _min = np.maximum.reduce, np.minimum.reduce  # without ndarray.max's Python wrapper
 
 
 @dataclass(frozen=True)
@@ -123,10 +124,11 @@ def _body_writer(space: pymunk.Space, buf: pb.Buffer):
 
 
 class _BodyReader:
-    """``() -> (2 * n_records,) float64`` one field (velocities or positions) of all bodies,
-    through one reused cffi struct and numpy view (pymunk.batch builds both anew on every
-    call, ~15 µs; this ~3 µs). The view is overwritten by the next call: copy what you keep.
-    Falls back to ``pymunk.batch.get_space_bodies`` if pymunk's internals differ."""
+    """``() -> (k * n_records,) float64`` fields of all bodies (velocities, positions, or both
+    as ``(x, y, vx, vy)`` per body), through one reused cffi struct and numpy view
+    (pymunk.batch builds both anew on every call, ~15 µs; this ~3 µs). The view is
+    overwritten by the next call: copy what you keep. Falls back to
+    ``pymunk.batch.get_space_bodies`` if pymunk's internals differ."""
 
     def __init__(self, space: pymunk.Space, field: pb.BodyFields = _F.VELOCITY) -> None:
         self.space = space
@@ -194,6 +196,7 @@ class Pile:
             shape.friction = FRICTION
             space.add(body, shape)
         self.space = space
+        self._iterations = space.iterations
         self._write = pb.Buffer()
         # Batch records come in native order: the dynamic bodies as added, then the static body
         # (it has shapes). One extra record keeps the static body where it is (origin, at rest).
@@ -207,6 +210,7 @@ class Pile:
         self._step = _direct_step(space)
         self._velocities = _BodyReader(space, _F.VELOCITY)
         self._positions = _BodyReader(space, _F.POSITION)
+        self._states = _BodyReader(space, _F.POSITION | _F.VELOCITY)
 
     def read_positions(self) -> np.ndarray:
         """Positions of all bodies, ``(n, 2)`` float64, a fresh array."""
@@ -228,7 +232,8 @@ class Pile:
         """Start from ``positions`` at rest and step until at rest; return the new positions."""
         self.set_canonical(positions, settings.dt)
         space, step = self.space, self._step
-        space.iterations = settings.iterations
+        if settings.iterations != self._iterations:  # pymunk's setter costs a few µs
+            space.iterations = self._iterations = settings.iterations
         limit = settings.rest_speed
         steps = 0
         while steps < settings.max_steps:
@@ -236,14 +241,20 @@ class Pile:
             steps += 1
             if steps >= settings.min_steps and limit > 0:
                 v = self._velocities()
-                if v.max() < limit and v.min() > -limit:
+                if _max(v) < limit and _min(v) > -limit:
                     break
         extra = settings.overflow_steps
         if extra:
             top = self.height + 2 * RADIUS
-            while extra and self._positions()[1 : 2 * self.n : 2].max() > top:
-                v = self._velocities()
-                if v.max() < settings.overflow_speed and v.min() > -settings.overflow_speed:
+            speed = settings.overflow_speed
+            n = self.n
+            while extra:
+                # Positions and velocities in one pass over the bodies: (x, y, vx, vy) rows.
+                state = self._states().reshape(-1, 4)
+                if _max(state[:n, 1]) <= top:
+                    break
+                v = state[:, 2:]
+                if _max(v, axis=None) < speed and _min(v, axis=None) > -speed:
                     break
                 step(settings.dt)
                 steps += 1

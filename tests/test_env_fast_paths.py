@@ -1,5 +1,6 @@
 """The game's fast paths give what the plain computation gives: ``step_outcome`` (a planner's
-last rollout move without the settle) and the compact grid written by flat index."""
+last rollout move without the settle), the compact grid written by flat index, and the
+touching pairs, group labels and touched items measured without a k-d tree."""
 
 from __future__ import annotations
 
@@ -107,3 +108,42 @@ def test_each_tap_falls_in_the_compact_cell_of_its_grid_square():
             )
             cells = np.argwhere(compact_grid(one)[0] > 0)
             assert cells.tolist() == [[(a // GRID) // 2, (a % GRID) // 2]], (level, a)
+
+
+def _boards(n_boards: int = 40):
+    """Boards met along random play at both fidelities, on early and late ladder levels."""
+    rng = np.random.default_rng(7)
+    boards = []
+    for index, fidelity in ((3, "full"), (60, "planning"), (140, "planning"), (168, "full")):
+        game = BlastGame(ladder()[index - 1], seed=index, move_budget=500, fidelity=fidelity)
+        for _ in range(n_boards // 4):
+            game.step(random_policy(game, rng))
+            boards.append((game.pos.copy(), game.kind.copy(), game.color.copy()))
+    return boards
+
+
+def test_touching_pairs_match_a_kd_tree_query_and_group_labels_match_their_definition():
+    from scipy.spatial import cKDTree
+
+    for pos, kind, color in _boards():
+        pairs = fx.touching_pairs(pos)
+        assert (pairs[:, 0] < pairs[:, 1]).all()
+        want = cKDTree(pos).query_pairs(fx.TOUCH)  # set of (i, j), i < j, distance <= TOUCH
+        assert set(map(tuple, pairs.tolist())) == want
+        labels = fx.group_labels(pos, kind, color)
+        np.testing.assert_array_equal(labels, fx.touching_groups(pairs, kind, color))
+        # The definition: same-colour touching bubbles, components of >= 2, lowest index.
+        for i in np.flatnonzero(labels >= 0):
+            assert kind[i] == fx.BUBBLE and labels[i] <= i and labels[labels[i]] == labels[i]
+        for i, j in pairs.tolist():
+            same_group = kind[i] == kind[j] == fx.BUBBLE and color[i] == color[j]
+            assert (labels[i] == labels[j] >= 0) == same_group
+
+
+def test_touching_a_group_is_what_the_touching_pairs_say():
+    for pos, kind, color in _boards():
+        pairs = fx.touching_pairs(pos)
+        labels = fx.group_labels(pos, kind, color)
+        for label in np.unique(labels[labels >= 0])[:5]:
+            members = labels == label
+            np.testing.assert_array_equal(fx.touching(pos, members), fx.touched_by(pairs, members))
