@@ -143,6 +143,8 @@ class BlastGame:
         self.height = lv.rows * 2 * RADIUS
         self._start = initial_board(lv, self.width, self.height)
         self.n_items = len(self._start[1])
+        # Crates and balloons are only ever placed by the level (a respawn makes a bubble).
+        self._has_obstacles = bool(np.isin(self._start[1], (fx.CRATE, fx.BALLOON)).any())
         self.pile = Pile(self.n_items, self.width, self.height)
         cols = (np.arange(N_ACTIONS) % GRID + 0.5) * self.width / GRID
         rows = self.height - (np.arange(N_ACTIONS) // GRID + 0.5) * self.height / GRID
@@ -433,28 +435,35 @@ class BlastGame:
         t, snapped = self.resolve_tap(action)
         kind, color, pos = self.kind, self.color, self.pos
         made, fired = None, 0
+        crate_hit = None  # None: no crate was hit (the level may have none at all)
         if kind[t] == fx.BUBBLE:
             labels = self.group_labels()  # cached: resolve_tap computed them
-            members = labels == labels[t]
-            near = fx.touching(pos, members)  # a group's members touch each other
-            popped = members | (near & (kind == fx.BALLOON) & (color == color[t]))
-            crate_hit = near & (kind == fx.CRATE)
-            made = fx.booster_for(np.count_nonzero(members))
-            removed = popped
+            popped_bubbles = labels == labels[t]
+            made = fx.booster_for(np.count_nonzero(popped_bubbles))
+            removed = popped_bubbles
+            popped_balloons = None
+            if self._has_obstacles:  # balloons and crates never spawn: a level without them
+                near = fx.touching(pos, popped_bubbles)  # a group's members touch each other
+                popped_balloons = near & (kind == fx.BALLOON) & (color == color[t])
+                crate_hit = near & (kind == fx.CRATE)
+                removed = popped_bubbles | popped_balloons
         else:
             hit, fired = fx.blast(pos, kind, color, self.aux, self.touching_pairs, t)
-            popped = hit & ((kind == fx.BUBBLE) | (kind == fx.BALLOON))
+            popped_bubbles = hit & (kind == fx.BUBBLE)
+            popped_balloons = hit & (kind == fx.BALLOON)
             crate_hit = hit & (kind == fx.CRATE)
             # Bubbles, balloons and the fired boosters; a crate goes only when broken below.
             removed = hit & (kind != fx.CRATE)
-        hp = self.hp
-        hp[crate_hit] -= 1
-        broken = crate_hit & (hp <= 0)
-        remove = removed | broken
-        popped_bubbles = popped & (kind == fx.BUBBLE)
-        popped_balloons = popped & (kind == fx.BALLOON)
-        n_broken = np.count_nonzero(broken)
-        n_balloons = np.count_nonzero(popped_balloons)
+        n_balloons = 0 if popped_balloons is None else np.count_nonzero(popped_balloons)
+        if crate_hit is None:
+            n_hit = n_broken = 0
+            remove = removed.copy()  # the caller's to change; ``removed`` may be the group
+        else:
+            hp = self.hp
+            hp[crate_hit] -= 1
+            broken = crate_hit & (hp <= 0)
+            remove = removed | broken
+            n_hit, n_broken = np.count_nonzero(crate_hit), np.count_nonzero(broken)
         progress = self.progress
         # A level has a handful of goals: Python ints over them beat numpy calls.
         counts = self._goal_count_list
@@ -473,7 +482,7 @@ class BlastGame:
         info = {
             "popped": np.count_nonzero(popped_bubbles),
             "balloons_popped": n_balloons,
-            "crates_hit": np.count_nonzero(crate_hit),
+            "crates_hit": n_hit,
             "crates_broken": n_broken,
             "boosters_fired": fired,
             "booster_made": None,
