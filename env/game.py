@@ -176,7 +176,7 @@ class BlastGame:
         self.passed = False
         self.done = False
         self.rng = np.random.default_rng(seed)
-        self._labels = self._targets = self._taps = None
+        self._labels = self._targets = self._taps = self._sq = None
         self._unsettled = False  # set by step_outcome(): the board is mid-move
 
     def snapshot(self) -> GameSnapshot:
@@ -223,7 +223,7 @@ class BlastGame:
             self.rng.bit_generator.state = s.rng_state
         else:
             self.rng = np.random.default_rng(seed)
-        self._labels = self._targets = self._taps = None
+        self._labels = self._targets = self._taps = self._sq = None
         self._unsettled = False
         derived = getattr(s, "derived", None)  # absent from snapshots pickled before it existed
         if derived is not None:
@@ -283,7 +283,7 @@ class BlastGame:
         if self._labels is None:
             self._pairs = None  # measured when a move or a policy needs them
             self._labels = fx.group_labels(self.pos, self.kind, self.color)
-            self._taps = self._targets = None
+            self._taps = self._targets = self._sq = None
         return self._labels
 
     def tap_items(self) -> np.ndarray:
@@ -301,15 +301,24 @@ class BlastGame:
         if self._labels is not None and self._taps is not None:
             return int(self._taps[action])
         score = self._tap_points_x2[action] @ self.pos.T
-        score += _add(self.pos * self.pos, axis=1)
+        score += self._item_sq()
         return int(score.argmin())
 
     def _nearest(self, points_x2: np.ndarray) -> np.ndarray:
         """Nearest item to each point, given ``-2 * points`` ``(m, 2)``: argmin of
         ``|p|^2 - 2 t.p`` by one small matrix product (3x faster than a k-d tree here)."""
         score = points_x2 @ self.pos.T
-        score += _add(self.pos * self.pos, axis=1)
+        score += self._item_sq()
         return score.argmin(axis=1)
+
+    def _item_sq(self) -> np.ndarray:
+        """``|p|^2`` of each item ``(n,)``, cached with the state's group labels (a planner's
+        sampler asks for many taps of one state)."""
+        sq = self._sq
+        if sq is None or self._labels is None:
+            sq = _add(self.pos * self.pos, axis=1)
+            self._sq = sq if self._labels is not None else None
+        return sq
 
     def target_mask(self) -> np.ndarray:
         """Items a tap can act on ``(n,)``: bubbles in a group of >= 2, and boosters."""
