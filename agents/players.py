@@ -211,7 +211,7 @@ def drl_rollout_policy(spec: AgentSpec):
     def rollout_policy(game: Any, rng: np.random.Generator) -> int:
         obs = observe(spec, game, obs_mode)
         logits = head(obs["image"], obs["vector"]).astype(np.float64)
-        cdf = np.cumsum(np.exp(logits - logits.max()))
+        cdf = np.exp(logits - np.maximum.reduce(logits)).cumsum()  # no ndarray.max wrapper
         return _masked_draw(game, cdf, rng)
 
     return rollout_policy

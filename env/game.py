@@ -161,6 +161,7 @@ class BlastGame:
         self._goal_type = [g.type for g in lv.goals]
         self._goal_count = np.array([g.count for g in lv.goals])
         self._goal_count_list = [int(g.count) for g in lv.goals]
+        self._demand: tuple | None = None  # (progress, GoalDemand) last computed
         self._n_colors = len(lv.colors)
         self.goals_required = int(self._goal_count.sum())
         self.reset(seed)
@@ -258,14 +259,22 @@ class BlastGame:
         return self._pairs
 
     def goal_demand(self) -> GoalDemand:
-        """What the goals still need, as a policy sees it on the goal panel."""
-        left = self.goals_left
+        """What the goals still need, as a policy sees it on the goal panel (read-only; the
+        same object while the goals' progress stays the same)."""
+        done = tuple(self.progress.tolist())
+        cached = self._demand
+        if cached is not None and cached[0] == done:
+            return cached[1]
+        left = [max(c - d, 0) for c, d in zip(self._goal_count_list, done, strict=True)]
         colors = np.zeros(len(self.level.colors), dtype=np.int64)
-        for c, gtype, n in zip(self._goal_color, self._goal_type, left, strict=True):
+        for c, gtype, n in zip(self._goal_color.tolist(), self._goal_type, left, strict=True):
             if gtype == "color":
                 colors[c] += n
+        colors.setflags(write=False)
         wanted = {t for t, n in zip(self._goal_type, left, strict=True) if n > 0}
-        return GoalDemand(colors, "crate" in wanted, "balloon" in wanted)
+        demand = GoalDemand(colors, "crate" in wanted, "balloon" in wanted)
+        self._demand = (done, demand)
+        return demand
 
     def run_record(self) -> dict:
         """What a Runs-table row needs from this play."""
