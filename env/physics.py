@@ -99,10 +99,11 @@ def _direct_step(space: pymunk.Space):
     return lambda dt: cp_step(raw, dt)
 
 
-def _body_writer(space: pymunk.Space, buf: pb.Buffer):
-    """``() -> None`` writing positions and velocities from ``buf`` to every body, through one
-    reused cffi struct (``pymunk.batch.set_space_bodies`` builds it anew on every call)."""
-    fields = _F.POSITION | _F.VELOCITY
+def _body_writer(space: pymunk.Space, buf: pb.Buffer, fields: pb.BodyFields | None = None):
+    """``() -> None`` writing ``fields`` (default positions and velocities) from ``buf`` to
+    every body, through one reused cffi struct (``pymunk.batch.set_space_bodies`` builds it
+    anew on every call)."""
+    fields = _F.POSITION | _F.VELOCITY if fields is None else fields
     try:
         from pymunk._chipmunk import ffi, lib
 
@@ -203,8 +204,14 @@ class Pile:
         self._records = np.zeros((n + 1, 4))  # velocity columns and static record stay 0
         self._write.set_float_buf(self._records)
         self._set_bodies = _body_writer(space, self._write)
-        # Far-away, pairwise separated parking spots for the contact purge.
-        self._far = np.stack([np.arange(n) * 4 * RADIUS + RADIUS, np.full(n, -1e5)], axis=1)
+        # Far-away, pairwise separated parking spots for the contact purge, written as
+        # positions only (the purge step's velocities do not matter: nothing touches there).
+        self._far_records = np.zeros((n + 1, 2))  # the static body's record stays at 0
+        self._far_records[:n, 0] = np.arange(n) * 4 * RADIUS + RADIUS
+        self._far_records[:n, 1] = -1e5
+        self._far_write = pb.Buffer()
+        self._far_write.set_float_buf(self._far_records)
+        self._park_bodies = _body_writer(space, self._far_write, _F.POSITION)
         self.steps_taken = 0  # physics steps of the last settle (benchmarks read it)
         space.step(1 / 30)  # flushes pymunk's checks of newly added bodies
         self._step = _direct_step(space)
@@ -223,7 +230,7 @@ class Pile:
 
     def set_canonical(self, positions: np.ndarray, dt: float) -> None:
         """Empty the contact cache, then place every body at ``positions`` at rest."""
-        self._put(self._far)
+        self._park_bodies()
         for _ in range(PURGE_STEPS):
             self._step(dt)
         self._put(positions)
