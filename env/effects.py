@@ -152,7 +152,8 @@ def _group_code(kind: np.ndarray, color: np.ndarray) -> np.ndarray:
 def _labels(n: int, i: np.ndarray, j: np.ndarray) -> np.ndarray:
     """Group labels ``(n,)`` from the same-group touching edges ``(i, j)``: each component's
     lowest item where it has >= 2 items, -1 elsewhere."""
-    labels = np.full(n, -1, dtype=np.int64)
+    labels = np.empty(n, dtype=np.int64)
+    labels.fill(-1)  # np.full's Python wrapper costs as much as the fill
     if len(i) == 0:
         return labels
     comp = _components(n, i, j)

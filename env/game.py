@@ -150,9 +150,8 @@ class BlastGame:
         rows = self.height - (np.arange(N_ACTIONS) // GRID + 0.5) * self.height / GRID
         self.tap_points = np.stack([cols, rows], axis=1)  # (1024, 2) px
         self._tap_points_x2 = -2.0 * self.tap_points
-        self._cell_sign = np.array([1.0, -1.0])
-        self._cell_offset = np.array([0.0, self.height])
-        self._cell_extent = np.array([self.width, self.height])
+        self._tap_xy = self.tap_points.tolist()  # (x, y) floats per tap, for one-tap lookups
+        self._cell_constants = self._tiled_cell_constants(self.n_items)
         self._item_index = np.arange(self.n_items)
         self._weights_cdf = np.cumsum(lv.spawn_weights) / sum(lv.spawn_weights)
         self._goal_color = np.array(
@@ -391,21 +390,37 @@ class BlastGame:
 
     def _cell_of(self, points: np.ndarray) -> np.ndarray:
         """Grid cell ``(m,)`` of each point ``(m, 2)`` px: column ``x / width * 32``, row
-        ``(height - y) / height * 32``, both clamped to the grid, computed for both axes at
-        once (the same operations per element, so the same cells)."""
-        flipped = points * self._cell_sign
-        flipped += self._cell_offset  # (x, height - y)
-        flipped /= self._cell_extent
+        ``(height - y) / height * 32``, both clamped to the grid, computed on the flat
+        ``(x, y, x, y, ...)`` values (the same operations per element, so the same cells;
+        numpy's per-call cost is lower on a flat array than on a broadcast ``(m, 2)``)."""
+        m2 = points.size
+        if m2 > self._cell_constants[0].size:  # more points than items: tile further
+            self._cell_constants = self._tiled_cell_constants(m2 // 2)
+        sign, offset, extent = self._cell_constants
+        flipped = points.reshape(-1) * sign[:m2]
+        flipped += offset[:m2]  # (x, height - y)
+        flipped /= extent[:m2]
         flipped *= GRID
         rc = flipped.astype(np.int64)
         # minimum/maximum: np.clip's Python overhead is most of its cost on 80 values.
         np.minimum(np.maximum(rc, 0, out=rc), GRID - 1, out=rc)
-        return rc[:, 1] * GRID + rc[:, 0]
+        return rc[1::2] * GRID + rc[::2]
+
+    def _tiled_cell_constants(self, points: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``_cell_of``'s per-value sign, offset and extent for ``points`` points, flat."""
+        return (
+            np.tile([1.0, -1.0], points),
+            np.tile([0.0, self.height], points),
+            np.tile([self.width, self.height], points),
+        )
 
     def resolve_tap(self, action: int) -> tuple[int, bool]:
         """The item a tap acts on, and whether the tap missed (snapped to the nearest target)."""
         targets = self.target_mask()
-        d2 = _add((self.pos - self.tap_points[action]) ** 2, axis=-1)
+        tx, ty = self._tap_xy[action]
+        dx = self.pos[:, 0] - tx
+        dy = self.pos[:, 1] - ty
+        d2 = dx * dx + dy * dy  # bit for bit the sum of squares over the last axis
         nearest = int(d2.argmin())
         if targets[nearest]:
             return nearest, False
@@ -420,7 +435,11 @@ class BlastGame:
         info["settle_steps"] = self.pile.steps_taken
         self._labels = None
         info["reshuffles"] = self._reshuffle_until_playable()
-        info.update(self.run_record())
+        info["passed"] = self.passed  # what run_record() holds, without building a dict
+        info["moves_used"] = self.moves_used
+        info["move_budget"] = self.move_budget
+        info["goals_required"] = self.goals_required
+        info["goals_cleared"] = self.goals_cleared
         return reward, self.done, info
 
     def step_outcome(self, action: int) -> tuple[float, bool]:

@@ -213,6 +213,7 @@ class Pile:
         self._far_write.set_float_buf(self._far_records)
         self._park_bodies = _body_writer(space, self._far_write, _F.POSITION)
         self.steps_taken = 0  # physics steps of the last settle (benchmarks read it)
+        self._upper_bounds = np.tile([width - RADIUS, np.inf], n)  # x capped, y not
         space.step(1 / 30)  # flushes pymunk's checks of newly added bodies
         self._step = _direct_step(space)
         self._velocities = _BodyReader(space, _F.VELOCITY)
@@ -270,10 +271,10 @@ class Pile:
         pos = self.read_positions()
         # A body squeezed out of the box by a violent blast (never seen with thick walls,
         # kept as a guard) goes back inside; the next move's physics resolves any overlap.
-        # minimum/maximum: np.clip's Python overhead, same values
-        x = pos[:, 0]
-        np.minimum(np.maximum(x, RADIUS, out=x), self.width - RADIUS, out=x)
-        np.maximum(pos[:, 1], RADIUS, out=pos[:, 1])
+        # minimum/maximum: np.clip's Python overhead, same values; on the flat (x, y, ...)
+        # values against per-value bounds, two calls instead of three on strided columns.
+        flat = pos.reshape(-1)
+        np.minimum(np.maximum(flat, RADIUS, out=flat), self._upper_bounds, out=flat)
         return pos
 
     def step_only(self, steps: int, dt: float = 1 / 30) -> None:
