@@ -31,13 +31,14 @@ number fixes it. ``--seeds`` runs the listed seeds instead of ``1000..1000 + rep
     python benchmarks/sbc_population.py --scale-precision pilot \
         --seeds 1028,1072,1000,1065,1016,1001,1002,1003 --out benchmarks/results/sbc_pilot_worst
 
-One process has twice stopped after about 51 fits with an LLVM "Cannot allocate memory" error
-while compiling (memory grows from fit to fit; not yet traced). Every finished replication is
-on disk by then, so a shell loop that reruns the command carries on where it stopped:
-
-    for try in 1 2 3 4; do
-        nice -n 10 python benchmarks/sbc_population.py --replications 100 && break
-    done
+The samplers run with numpyro's progress-bar loop, its bars switched off (``TQDM_DISABLE``):
+without a progress bar, numpyro 0.22's ``MCMC.run`` compiles its sampling loop anew on every
+call (``fori_collect`` passes a fresh ``jax.jit`` wrapper as a static argument, and jit wrappers
+compare by identity), which cost two 17 s compilations per replication here, and every
+compilation maps new executable memory: after ~2 400 maps a fit the process reached Linux's
+``vm.max_map_count`` (65 530) and LLVM failed with "Cannot allocate memory" (after ~51 fits
+without the pilot, ~25 with it). The progress-bar loop calls one jitted iteration, compiled
+once. Every finished replication is on disk, so an interrupted run resumes where it stopped.
 """
 
 from __future__ import annotations
@@ -48,6 +49,9 @@ import os
 os.environ.setdefault(
     "XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 )
+# numpyro's progress bars off (tqdm reads this when imported): the samplers use the progress-bar
+# loop only because it compiles once (see the module docstring).
+os.environ.setdefault("TQDM_DISABLE", "1")
 
 import argparse
 import json
@@ -120,7 +124,7 @@ class Replicator:
             num_warmup=args.warmup,
             num_samples=args.samples,
             num_chains=1,
-            progress_bar=False,
+            progress_bar=True,  # the loop that compiles once; bars off (TQDM_DISABLE)
             jit_model_args=True,
         )
         self.prior = Predictive(self.model, num_samples=1)
@@ -131,7 +135,7 @@ class Replicator:
             num_warmup=BayesianPopulationPredictor.PILOT_WARMUP,
             num_samples=BayesianPopulationPredictor.PILOT_DRAWS,
             num_chains=1,
-            progress_bar=False,
+            progress_bar=True,  # the loop that compiles once; bars off (TQDM_DISABLE)
             jit_model_args=True,
         )
 
