@@ -19,6 +19,8 @@ settings skips the seeds already there (other settings are refused). The summary
 every row present after each run, so a partial run still leaves honest partial results.
 
     nice -n 10 python benchmarks/sbc_population.py --replications 100   # the committed run
+    python benchmarks/sbc_population.py --replications 100 --scale-precision pilot \
+        --out benchmarks/results/sbc_pilot                               # committed, 29 min
     python benchmarks/sbc_population.py --replications 2 --quick         # check that it runs
 
 ``--scale-precision pilot`` fits each replication with ``kappa_0`` (the observed levels'
