@@ -44,7 +44,41 @@ from ..errors import SbiChurnError, TableError
 from .base import RatePredictor
 from .bayes_predictive import PredictiveMixin
 
-__all__ = ["BayesianPopulationPredictor", "check_scale_precision", "choose_chain_method"]
+__all__ = [
+    "BayesianPopulationPredictor",
+    "check_scale_precision",
+    "choose_chain_method",
+    "reclaim_compiled_code",
+]
+
+
+def reclaim_compiled_code(fraction: float = 0.5) -> bool:
+    """Clear JAX's compilation caches when this process's memory maps near Linux's limit.
+
+    Every fit compiles its sampler, and the compiled code stays mapped: numpyro 0.22 runs a
+    sampler without a progress bar through ``fori_collect``, which hands ``jax.jit`` a fresh
+    wrapper of the fit's closures as a *static* argument, so JAX's caches keep every fit's
+    programs alive (about 1 200 memory maps per one-chain fit here, 2 600 with four chains).
+    At ``vm.max_map_count`` (65 530 by default) LLVM can no longer map code and the process
+    dies with "LLVM compilation error: Cannot allocate memory", so a process fitting a few
+    dozen models (cross-validation, the SBC benchmark) would stop half-way. Above
+    ``fraction`` of the limit this calls :func:`jax.clear_caches` (other jitted code in the
+    process compiles again on its next call) and returns True. Elsewhere than Linux, or below
+    the mark, it does nothing and returns False.
+    """
+    try:
+        with open("/proc/sys/vm/max_map_count", "rb") as f:
+            limit = int(f.read())
+        with open("/proc/self/maps", "rb") as f:
+            used = sum(1 for _ in f)
+    except (OSError, ValueError):
+        return False
+    if used < fraction * limit:
+        return False
+    import jax
+
+    jax.clear_caches()
+    return True
 
 
 def choose_chain_method(num_chains: int, requested: str = "auto") -> str:
@@ -166,6 +200,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
 
         from ..population.bayes_model import SCALE_PRECISION, population_model
 
+        reclaim_compiled_code()  # the earlier fits' programs, before this one adds its own
         method = choose_chain_method(self.num_chains, self.chain_method)
         raw = features.to_numpy(dtype=float)
         self.feature_mean_ = raw.mean(axis=0)
