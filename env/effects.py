@@ -110,11 +110,16 @@ def touching_pairs(pos: np.ndarray) -> np.ndarray:
     Every pair's squared distance at once: on a board's ~80 items (3 200 pairs) this beats
     building and querying a k-d tree (~37 against ~44 µs), and finds the same pairs."""
     i, j = _upper_pairs(len(pos))
+    near = _within_touch(pos, i, j)
+    return np.stack([i[near], j[near]], axis=1)
+
+
+def _within_touch(pos: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """Whether items ``i`` and ``j`` are at most :data:`TOUCH` apart, per pair."""
     x, y = pos[:, 0], pos[:, 1]
     dx = x[i] - x[j]
     dy = y[i] - y[j]
-    near = dx * dx + dy * dy <= TOUCH2
-    return np.stack([i[near], j[near]], axis=1)
+    return dx * dx + dy * dy <= TOUCH2
 
 
 def touching_groups(pairs: np.ndarray, kind: np.ndarray, color: np.ndarray) -> np.ndarray:
@@ -136,10 +141,7 @@ def group_labels(pos: np.ndarray, kind: np.ndarray, color: np.ndarray) -> np.nda
     code = _group_code(kind, color)
     same = code[i] == code[j]
     i, j = i[same], j[same]
-    x, y = pos[:, 0], pos[:, 1]
-    dx = x[i] - x[j]
-    dy = y[i] - y[j]
-    near = dx * dx + dy * dy <= TOUCH2
+    near = _within_touch(pos, i, j)
     return _labels(n, i[near], j[near])
 
 

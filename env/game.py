@@ -231,7 +231,8 @@ class BlastGame:
 
     @property
     def goals_cleared(self) -> int:
-        """Goal units done, each goal capped at its count."""
+        """Goal units done, each goal capped at its count (Python ints over a level's handful
+        of goals: cheaper than numpy calls)."""
         return sum(map(min, self.progress.tolist(), self._goal_count_list))
 
     @property
@@ -435,11 +436,7 @@ class BlastGame:
         info["settle_steps"] = self.pile.steps_taken
         self._labels = None
         info["reshuffles"] = self._reshuffle_until_playable()
-        info["passed"] = self.passed  # what run_record() holds, without building a dict
-        info["moves_used"] = self.moves_used
-        info["move_budget"] = self.move_budget
-        info["goals_required"] = self.goals_required
-        info["goals_cleared"] = self.goals_cleared
+        info.update(self.run_record())
         return reward, self.done, info
 
     def step_outcome(self, action: int) -> tuple[float, bool]:
@@ -502,10 +499,7 @@ class BlastGame:
             remove = removed | broken
             n_hit, n_broken = np.count_nonzero(crate_hit), np.count_nonzero(broken)
         progress = self.progress
-        # A level has a handful of goals: Python ints over them beat numpy calls.
-        counts = self._goal_count_list
-        done_before = progress.tolist()
-        before = sum(map(min, done_before, counts))
+        before = self.goals_cleared
         by_color = None
         for g, gtype in enumerate(self._goal_type):
             if gtype == "color":
@@ -532,7 +526,7 @@ class BlastGame:
             info["booster_made"] = fx.KIND_NAMES[made]
         info["settle_steps"] = info["reshuffles"] = 0  # set by step(), after the settle
         self.moves_used += 1
-        after = sum(map(min, progress.tolist(), counts))
+        after = self.goals_cleared
         cleared = after - before
         w = self.reward_weights
         reward = w.move + w.goal_progress * cleared / self.goals_required

@@ -99,11 +99,11 @@ def _direct_step(space: pymunk.Space):
     return lambda dt: cp_step(raw, dt)
 
 
-def _body_writer(space: pymunk.Space, buf: pb.Buffer, fields: pb.BodyFields | None = None):
-    """``() -> None`` writing ``fields`` (default positions and velocities) from ``buf`` to
-    every body, through one reused cffi struct (``pymunk.batch.set_space_bodies`` builds it
-    anew on every call)."""
-    fields = _F.POSITION | _F.VELOCITY if fields is None else fields
+def _body_writer(
+    space: pymunk.Space, buf: pb.Buffer, fields: pb.BodyFields = _F.POSITION | _F.VELOCITY
+):
+    """``() -> None`` writing ``fields`` from ``buf`` to every body, through one reused cffi
+    struct (``pymunk.batch.set_space_bodies`` builds it anew on every call)."""
     try:
         from pymunk._chipmunk import ffi, lib
 
