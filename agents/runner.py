@@ -118,6 +118,28 @@ class RunStore:
         mine = df[df["agent"] == agent]
         return set(zip(mine["level"].tolist(), mine["run"].tolist(), strict=True))
 
+    def check_settings(self, agent: str, settings: dict) -> None:
+        """Refuse to add runs of ``agent`` made otherwise than the stored ones.
+
+        ``settings`` are the columns that say how runs are made (``AgentSpec.extras``: move
+        budget, fidelities, search iterations); a resumed table must hold one way of playing
+        per agent, or its features would silently mix them.
+        """
+        df = self.table()
+        if df is None:
+            return
+        mine = df[df["agent"] == agent]
+        for column, wanted in settings.items():
+            if column not in mine or not len(mine):
+                continue
+            other = [v for v in mine[column].dropna().unique() if not _same_setting(v, wanted)]
+            if other:
+                raise SbiChurnError(
+                    f"{self.out}: its {agent} runs were made with {column} "
+                    f"{', '.join(sorted(_shown(v) for v in other))}, not {_shown(wanted)}; "
+                    "write these runs to another file (--out) or delete the old ones"
+                )
+
     def write_chunk(self, rows: list[dict]) -> None:
         """Save one finished chunk atomically (temporary file, fsync, rename)."""
         if not rows:
@@ -139,6 +161,21 @@ class RunStore:
             raise SbiChurnError(f"{self.out}: no runs were played")
         write_table(df, self.out)
         return df
+
+
+def _same_setting(stored, wanted) -> bool:
+    """Equal as numbers where both are (a CSV column with gaps reads 64 back as 64.0)."""
+    try:
+        return float(stored) == float(wanted)
+    except (TypeError, ValueError):
+        return str(stored) == str(wanted)
+
+
+def _shown(value) -> str:
+    try:
+        return f"{float(value):g}"
+    except (TypeError, ValueError):
+        return str(value)
 
 
 def plan_chunks(
@@ -187,12 +224,14 @@ def playtest(
 ) -> pd.DataFrame:
     """Play ``runs`` runs of every level with ``spec``; write and return the Runs table.
 
-    Resumable: runs already under ``out``'s parts are skipped. ``chunk_size`` defaults to 5 runs
-    for MCTS (slow runs: save often) and 50 otherwise.
+    Resumable: runs already under ``out``'s parts are skipped; runs of the same agent stored
+    with other settings (move budget, fidelities, iterations) are an error, not a mix.
+    ``chunk_size`` defaults to 5 runs for MCTS (slow runs: save often) and 50 otherwise.
     """
     levels = list(levels)
     check_levels(spec, levels)
     store = RunStore(out)
+    store.check_settings(spec.name, spec.extras())
     if chunk_size is None:
         chunk_size = 5 if spec.name.startswith("mcts") else 50
     chunks = plan_chunks(levels, runs, chunk_size, store.done(spec.name))

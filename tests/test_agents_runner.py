@@ -70,6 +70,22 @@ def test_tables_do_not_depend_on_the_number_of_workers(tmp_path):
     validate_runs(read_runs(tmp_path / "one.csv"))
 
 
+def test_resuming_with_other_settings_is_refused_not_mixed(tmp_path):
+    out = tmp_path / "runs.csv"
+    playtest(TOY_MCTS, [1], 2, out, chunk_size=1, progress=False)
+    playtest(TOY_RANDOM, [1], 2, out, progress=False)  # another agent in the file: fine
+    before = read_runs(out)
+    more_search = AgentSpec("mcts-myopic", game="toy", mcts={"iterations": 9})
+    with pytest.raises(SbiChurnError, match="mcts-myopic runs were made with iterations 8, not 9"):
+        playtest(more_search, [1], 3, out, progress=False)
+    bigger_budget = AgentSpec("random", game="toy", move_budget_multiplier=4)
+    with pytest.raises(SbiChurnError, match="made with budget_multiplier 1, not 4"):
+        playtest(bigger_budget, [1], 3, out, progress=False)
+    pd.testing.assert_frame_equal(read_runs(out), before)
+    # The same settings resume as before, the integer column read back with gaps included.
+    assert len(playtest(TOY_MCTS, [1], 3, out, chunk_size=1, progress=False)) == 3
+
+
 KILL_SCRIPT = """
 import sys
 from sbi_churn.agents.players import AgentSpec
