@@ -103,6 +103,7 @@ def run_table2(
     address: str | None = None,
     iterations: int | None = None,
     planning_fidelity: str = "planning",
+    ppo_move_multiplier: float | None = None,
     methods=METHODS,
     levels_folder: str | None = None,
     progress: bool = True,
@@ -113,6 +114,8 @@ def run_table2(
 
     ``levels`` fixes the levels; else the five hardest by ``human`` pass rate; else by
     goal-greedy pass rate over ``greedy_runs`` runs of every ladder level.
+    ``ppo_move_multiplier`` is PPO's move budget over the human limit (default the paper's 4;
+    1 compares it with the MCTS rows, which play at the human limit).
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -140,6 +143,7 @@ def run_table2(
             planning_fidelity=planning_fidelity,
             levels_folder=levels_folder,
             mcts={"iterations": iterations} if iterations else {},
+            move_budget_multiplier=ppo_move_multiplier if method == "ppo" else None,
         )
         runs = ppo_runs if method == "ppo" else mcts_runs
         tables.append(playtest(spec, levels, runs, out / f"runs_{method}.csv", **common))

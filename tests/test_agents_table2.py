@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pandas as pd
 import pytest
 from sbi_churn.agents.players import AgentSpec
@@ -45,3 +47,22 @@ def test_run_table2_writes_the_runs_a_benchmark_folder_holds(tmp_path):
     runs = read_runs(tmp_path / HARDEST_FILE)
     assert sorted(runs["agent"]) == ["mcts-myopic", "mcts-vanilla"]
     assert list(summary["runs"]) == [1, 1]
+
+
+def test_ppo_row_can_play_at_the_human_move_limit(tmp_path):
+    pytest.importorskip("pymunk")
+    pytest.importorskip("torch")
+    from sbi_churn import agents
+
+    checkpoint = Path(agents.__file__).parent / "checkpoints" / "ppo_ladder"
+    summary, text = run_table2(
+        tmp_path,
+        checkpoint=str(checkpoint),
+        levels=[1],
+        ppo_runs=2,
+        methods=("ppo",),
+        ppo_move_multiplier=1.0,
+        progress=False,
+    )
+    assert list(summary["budget_multiplier"]) == [1.0]
+    assert "DRL (PPO): 2 runs per level, game fidelity full, move budget 1 x the human" in text

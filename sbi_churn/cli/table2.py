@@ -31,6 +31,13 @@ from ._options import (
 @click.option("--mcts-runs", type=click.IntRange(min=1), default=20, show_default=True)
 @click.option("--ppo-runs", type=click.IntRange(min=1), default=100, show_default=True)
 @click.option(
+    "--ppo-move-multiplier",
+    type=click.FloatRange(min=1.0),
+    default=None,
+    help="PPO's move budget over the human limit (default the paper's 4); 1 plays it at the "
+    "human limit like the MCTS rows.",
+)
+@click.option(
     "--greedy-runs",
     type=click.IntRange(min=1),
     default=10,
@@ -56,6 +63,7 @@ def table2(
     levels,
     mcts_runs,
     ppo_runs,
+    ppo_move_multiplier,
     greedy_runs,
     iterations,
     planning_fidelity,
@@ -82,6 +90,7 @@ def table2(
         levels=parse_levels(levels) if levels else None,
         mcts_runs=mcts_runs,
         ppo_runs=ppo_runs,
+        ppo_move_multiplier=ppo_move_multiplier,
         greedy_runs=greedy_runs,
         workers=workers,
         backend=backend,
