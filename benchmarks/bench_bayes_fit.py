@@ -181,6 +181,9 @@ def main() -> None:
     parser.add_argument("--naive-warmup", type=int, default=150)
     parser.add_argument("--naive-samples", type=int, default=150)
     parser.add_argument("--skip-naive", action="store_true")
+    parser.add_argument(
+        "--target-accept", type=float, default=0.85, help="NUTS target acceptance of ours"
+    )
     parser.add_argument("--out", default=str(RESULT), help="file for the output ('' for none)")
     parser.add_argument(
         "--gradient-only",
@@ -228,9 +231,12 @@ def main() -> None:
         return
 
     model = BayesianPopulationPredictor(
-        num_chains=args.chains, num_warmup=args.warmup, num_samples=args.samples
+        num_chains=args.chains,
+        num_warmup=args.warmup,
+        num_samples=args.samples,
+        target_accept=args.target_accept,
     )
-    say(f"ours: start, {_load()}")
+    say(f"ours: start, target_accept {args.target_accept}, {_load()}")
     start, cpu = time.perf_counter(), _cpu()
     model.fit(features, human)
     ours_wall, ours_cpu = time.perf_counter() - start, _cpu() - cpu
