@@ -110,27 +110,25 @@ class RunStore:
         df = df[contract + [c for c in df.columns if c not in contract]]
         return validate_runs(df, source=str(self.parts))
 
-    def done(self, agent: str) -> set[tuple[int, int]]:
-        """``(level, run)`` pairs of ``agent`` already stored."""
+    def done(self, agent: str, settings: dict | None = None) -> set[tuple[int, int]]:
+        """``(level, run)`` pairs of ``agent`` already stored.
+
+        With ``settings`` (the columns that say how runs are made, ``AgentSpec.extras``: move
+        budget, fidelities, search iterations), stored runs of ``agent`` made otherwise are an
+        error: a resumed table must hold one way of playing per agent, or its features would
+        silently mix them.
+        """
         df = self.table()
         if df is None:
             return set()
         mine = df[df["agent"] == agent]
+        if settings and len(mine):
+            self._check_settings(mine, agent, settings)
         return set(zip(mine["level"].tolist(), mine["run"].tolist(), strict=True))
 
-    def check_settings(self, agent: str, settings: dict) -> None:
-        """Refuse to add runs of ``agent`` made otherwise than the stored ones.
-
-        ``settings`` are the columns that say how runs are made (``AgentSpec.extras``: move
-        budget, fidelities, search iterations); a resumed table must hold one way of playing
-        per agent, or its features would silently mix them.
-        """
-        df = self.table()
-        if df is None:
-            return
-        mine = df[df["agent"] == agent]
+    def _check_settings(self, mine: pd.DataFrame, agent: str, settings: dict) -> None:
         for column, wanted in settings.items():
-            if column not in mine or not len(mine):
+            if column not in mine:
                 continue
             other = [v for v in mine[column].dropna().unique() if not _same_setting(v, wanted)]
             if other:
@@ -231,10 +229,10 @@ def playtest(
     levels = list(levels)
     check_levels(spec, levels)
     store = RunStore(out)
-    store.check_settings(spec.name, spec.extras())
+    done = store.done(spec.name, spec.extras())
     if chunk_size is None:
         chunk_size = 5 if spec.name.startswith("mcts") else 50
-    chunks = plan_chunks(levels, runs, chunk_size, store.done(spec.name))
+    chunks = plan_chunks(levels, runs, chunk_size, done)
     bar = None
     if progress:
         from tqdm.auto import tqdm
