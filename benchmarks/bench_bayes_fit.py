@@ -20,6 +20,8 @@ output also goes to ``benchmarks/results/bench_bayes_fit.txt`` (``--out``).
 
     python benchmarks/bench_bayes_fit.py            # full run (tens of minutes when loaded)
     python benchmarks/bench_bayes_fit.py --quick    # small budgets, to check it runs
+    python benchmarks/bench_bayes_fit.py --skip-naive --target-accept 0.95 \
+        --residual-centre pilot --data-seed 7       # the fit of choice, on other data
 """
 
 from __future__ import annotations
@@ -175,6 +177,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--levels", type=int, default=168)
+    parser.add_argument("--data-seed", type=int, default=2026, help="seed of the simulated data")
     parser.add_argument("--chains", type=int, default=4)
     parser.add_argument("--warmup", type=int, default=1000)
     parser.add_argument("--samples", type=int, default=1000)
@@ -183,6 +186,12 @@ def main() -> None:
     parser.add_argument("--skip-naive", action="store_true")
     parser.add_argument(
         "--target-accept", type=float, default=0.85, help="NUTS target acceptance of ours"
+    )
+    parser.add_argument(
+        "--residual-centre",
+        choices=["pilot"],
+        default=None,
+        help="sample ours with pilot-centred residuals (BayesianPopulationPredictor)",
     )
     parser.add_argument("--out", default=str(RESULT), help="file for the output ('' for none)")
     parser.add_argument(
@@ -199,9 +208,9 @@ def main() -> None:
 
     say(f"bench_bayes_fit, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
     say(f"machine: {os.cpu_count()} cores, shared with other jobs; jax {jax.__version__}")
-    features, human, truth = simulate_dataset(args.levels, 3, seed=2026)
+    features, human, truth = simulate_dataset(args.levels, 3, seed=args.data_seed)
     say(
-        f"data: {args.levels} levels simulated from the model (seed 2026), pass rate "
+        f"data: {args.levels} levels simulated from the model (seed {args.data_seed}), pass rate "
         f"{human.pass_rate.min():.2f}-{human.pass_rate.max():.2f}, churn "
         f"{human.churn_rate.min():.4f}-{human.churn_rate.max():.4f}, players "
         f"{human.players.iloc[0]}..{human.players.iloc[-1]}"
@@ -235,8 +244,12 @@ def main() -> None:
         num_warmup=args.warmup,
         num_samples=args.samples,
         target_accept=args.target_accept,
+        residual_centre=args.residual_centre,
     )
-    say(f"ours: start, target_accept {args.target_accept}, {_load()}")
+    coordinates = "pilot-centred" if args.residual_centre else "data-scaled"
+    say(
+        f"ours: start, target_accept {args.target_accept}, {coordinates} residuals, {_load()}"
+    )
     start, cpu = time.perf_counter(), _cpu()
     model.fit(features, human)
     ours_wall, ours_cpu = time.perf_counter() - start, _cpu() - cpu

@@ -238,7 +238,8 @@ def _warnings(report: DiagnosticsReport) -> list[str]:
                 f"{label} is below {THRESHOLDS[column]:.0f} for {_worst(bad, column, False)} "
                 f"(of {total} draws): too few effectively independent draws for {use}. "
                 "Run more draws (--draws) or more chains; low ESS with many leapfrog steps "
-                "points to poor geometry: reparameterise (non-centred) or use a dense mass "
+                "points to poor geometry: reparameterise (in the population model, "
+                "--residual-centre pilot with --target-accept 0.95) or use a dense mass "
                 "matrix."
             )
     if report.divergences is not None and report.divergences.sum() > 0:
@@ -247,10 +248,10 @@ def _warnings(report: DiagnosticsReport) -> list[str]:
             f"{n} divergent transition{'s' if n > 1 else ''} ({n / total:.2%} of draws, per "
             f"chain {report.divergences.tolist()}): the sampler met curvature it cannot "
             "follow, so the posterior is biased where it diverged. Raise target_accept "
-            "(e.g. 0.95) for smaller steps; in the population model, if pass_precision is "
-            "far from 100, set --scale-precision near it or to 'pilot' (the same model); "
-            "if divergences remain, reparameterise the hierarchical scales (non-centred) or "
-            "tighten their priors."
+            "(e.g. 0.95) for smaller steps; in the population model, sample the residuals "
+            "pilot-centred (--residual-centre pilot, the same model), or if pass_precision "
+            "is far from 100 set --scale-precision near it; if divergences remain, "
+            "reparameterise the hierarchical scales (non-centred) or tighten their priors."
         )
     if report.bfmi is not None:
         low = np.flatnonzero(report.bfmi < THRESHOLDS["bfmi"])

@@ -134,12 +134,14 @@ def save_model(predictor: Any, directory: str | Path, *, arviz_obj: Any = None) 
 
 
 def _stored_params(predictor: Any) -> dict:
-    """Constructor parameters that rebuild this fit: a ``kappa_0`` the fit chose from the data
-    (``scale_precision="pilot"``) is stored as the number it chose, so loading replays the same
-    model without a pilot run."""
+    """Constructor parameters that rebuild this fit: a ``kappa_0`` or residual centre the fit
+    chose from the data (``scale_precision="pilot"``, ``residual_centre="pilot"``) is stored as
+    the numbers it chose, so loading replays the same model without a pilot run."""
     params = predictor.get_params()
-    if "scale_precision" in params and hasattr(predictor, "scale_precision_"):
+    if "scale_precision" in params and getattr(predictor, "scale_precision_", None) is not None:
         params["scale_precision"] = float(predictor.scale_precision_)
+    if "residual_centre" in params and getattr(predictor, "residual_centre_", None) is not None:
+        params["residual_centre"] = predictor.residual_centre_.to_dict()
     return params
 
 

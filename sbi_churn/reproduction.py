@@ -80,6 +80,7 @@ class ReproductionSettings:
     target_accept: float = 0.85
     max_tree_depth: int = 8
     scale_precision: float | str | None = None  # BayesianPopulationPredictor's; None: 100
+    residual_centre: str | None = None  # BayesianPopulationPredictor's: None or "pilot"
     grid_skill: int = 12
     grid_failures: int = 30
     extended_seeds: int = 5
@@ -218,6 +219,7 @@ def make_predictors(settings: ReproductionSettings) -> dict:
             target_accept=settings.target_accept,
             max_tree_depth=settings.max_tree_depth,
             scale_precision=settings.scale_precision,
+            residual_centre=settings.residual_centre,
             n_skill=settings.grid_skill,
             max_failures=settings.grid_failures,
             seed=settings.seed,

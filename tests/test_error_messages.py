@@ -236,3 +236,11 @@ def test_a_bad_scale_precision_is_refused_before_any_fit(bad):
     assert f"Invalid value for '--scale-precision': '{bad}' is neither a positive number" in (
         result.output
     )
+
+
+def test_an_unknown_residual_centre_is_refused_before_any_fit():
+    result = CliRunner().invoke(main, ["forecast", "--residual-centre", "mode", "--out", "x"])
+    assert result.exit_code == 2
+    assert "Invalid value for '--residual-centre': 'mode' is not one of 'none', 'pilot'" in (
+        result.output
+    )

@@ -23,8 +23,8 @@ class ScalePrecision(click.ParamType):
 
 
 def nuts_options(warmup: int, draws: int):
-    """``--chains --warmup --draws --seed --target-accept --max-tree-depth --scale-precision``,
-    with the command's own warm-up and draw defaults."""
+    """``--chains --warmup --draws --seed --target-accept --max-tree-depth --scale-precision
+    --residual-centre``, with the command's own warm-up and draw defaults."""
     options = [
         click.option("--chains", type=click.IntRange(min=1), default=4, show_default=True),
         click.option("--warmup", type=click.IntRange(min=1), default=warmup, show_default=True),
@@ -53,6 +53,18 @@ def nuts_options(warmup: int, draws: int):
             "take it from a short pilot run: the same model, better geometry when the pass "
             "precision is far from 100 (the pilot can double the fit time). Try it if the fit "
             "diverges and pass_precision is far from 100.",
+        ),
+        click.option(
+            "--residual-centre",
+            type=click.Choice(["none", "pilot"]),
+            default="none",
+            show_default=True,
+            callback=lambda ctx, param, value: None if value == "none" else value,
+            help="'pilot': sample the observed levels' residuals centred where a short pilot "
+            "run puts them, with widths that follow the sampled pass precision (the same "
+            "model; replaces --scale-precision). With --target-accept 0.95 the fit of choice "
+            "when the default diverges or its pass_precision ESS is low; the pilot adds a "
+            "compile and 150 iterations.",
         ),
     ]
 

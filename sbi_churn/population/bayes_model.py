@@ -62,6 +62,31 @@ others, it took the divergences from 114 to 5 and the median smallest bulk ESS f
 at about twice the CPU time (the pilot compiles and samples too); the pilot's ``kappa_0``
 ranged over 12-1010 (``benchmarks/results/sbc_pilot_worst/``).
 
+*Pilot-centred residuals* (``residual_centre``, the predictor's ``residual_centre="pilot"``)
+undo that funnel too. Under the same Gaussian approximation, with the *sampled* ``kappa_p``,
+the residual's conditional posterior given the globals is about ``Normal(w_l rhat_l, t_l)``:
+
+    t_l = (1 / sd_d^2 + kappa_p I_l)^(-1/2),   w_l = kappa_p I_l t_l^2,   I_l = p_l (1 - p_l),
+
+with ``rhat_l`` the residual the level's data imply. A short pilot run gives ``rhat_l`` as its
+posterior mean ``r*_l`` of the residual divided by the shrinkage ``w*_l`` at its medians
+``kappa*``, ``sd*`` (``rhat_l = r*_l / w*_l``; data, not parameters), and the residual is
+written ``r_l = w_l rhat_l + t_l v_l`` (site ``difficulty_centred``), so
+
+    v_l ~ Normal(-w_l rhat_l / t_l, sd_d / t_l)     (the prior r_l ~ Normal(0, sd_d)),
+
+again the same model (the Jacobian is ``t_l``). Now a well-measured residual's centre stays
+where its data put it and its width follows ``kappa_p^(-1/2)`` as ``kappa_p`` moves, so ``v_l``
+is about Normal(0, 1) a posteriori wherever ``kappa_p`` is. Measured at the benchmark's target
+configuration (168 levels simulated from the model, 4 chains x (1000 + 1000),
+``benchmarks/bench_bayes_fit.py``), together with ``target_accept=0.95``, against the default
+coordinates at ``target_accept=0.85``, the smallest bulk ESS of a global went from 87 to 479
+on data seed 2026 (pass precision about 240; divergences 8 to 2, R-hat 1.05 to 1.01), from
+331 to 779 on seed 7 and from 124 to 321 on seed 23 (divergences 19 to 3, R-hat 1.027 to
+1.019), and was 599 on seed 11, at 1.2-1.4 times the wall time
+(``benchmarks/results/bench_bayes_fit_168.txt``). On the bundled forecast, whose pass
+precision is near ``kappa_0``, it was no clear gain, so it is an option, not the default.
+
     pass_precision  kappa_p ~ LogNormal(log 100, 1.5)
     churn_precision kappa_c ~ LogNormal(log 300, 1.5)
     for l in O:
@@ -107,6 +132,8 @@ Why these priors:
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -120,6 +147,7 @@ __all__ = [
     "POPULATION_SITES",
     "SCALE_PRECISION",
     "TRUE_PARAMS",
+    "ResidualCentre",
     "churn_observation",
     "observation_distributions",
     "population_model",
@@ -152,6 +180,48 @@ GLOBAL_SITES = (
 
 _RATE_FLOOR = 1e-6  # keeps Beta shapes positive where the mean field is numerically 0 or 1
 SCALE_PRECISION = 100.0  # default kappa_0 of the residuals' scale s_l: kappa_p's prior median
+
+
+@dataclass(frozen=True)
+class ResidualCentre:
+    """Where the observed levels' residuals are centred (see the module docstring).
+
+    ``residual`` holds a pilot run's posterior mean ``r*_l`` of each observed level's residual
+    ``r_l = delta_l - a - x_l . beta``, in the order of the model's ``observed_levels``;
+    ``pass_precision`` and ``difficulty_sd`` its medians ``kappa*`` and ``sd*``. All three
+    come from the data (a pilot fit), so any values give the same model.
+    """
+
+    residual: np.ndarray
+    pass_precision: float
+    difficulty_sd: float
+
+    def __post_init__(self) -> None:
+        residual = np.asarray(self.residual, dtype=float)
+        if residual.ndim != 1 or not np.all(np.isfinite(residual)):
+            raise ValueError("residual_centre.residual must be a 1-d array of finite numbers")
+        for name in ("pass_precision", "difficulty_sd"):
+            value = float(getattr(self, name))
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"residual_centre.{name} must be a positive number; got {value}")
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "residual", residual)
+
+    def data_residual(self, information, rows) -> np.ndarray:
+        """``rhat_l = r*_l / w*_l`` of the residuals at ``rows``: what the data imply before
+        shrinkage to 0, ``w*_l = kappa* I_l / (1 / sd*^2 + kappa* I_l)`` with ``I_l`` the
+        levels' ``information`` (``p_l (1 - p_l)``, in ``rows`` order)."""
+        info = np.asarray(information, dtype=float)
+        k_star, sd_star = self.pass_precision, self.difficulty_sd
+        return self.residual[rows] * (1.0 / sd_star**2 + k_star * info) / (k_star * info)
+
+    def to_dict(self) -> dict:
+        """JSON-ready form (the stored model keeps it so loading needs no pilot run)."""
+        return {
+            "residual": [float(r) for r in self.residual],
+            "pass_precision": self.pass_precision,
+            "difficulty_sd": self.difficulty_sd,
+        }
 
 
 def skill_scale(skill_sd):
@@ -203,6 +273,7 @@ def population_model(
     grid: TypeGrid = DEFAULT_GRID,
     centred: bool = True,
     scale_precision: float = SCALE_PRECISION,
+    residual_centre: ResidualCentre | None = None,
 ):
     """NumPyro model of per-level pass and churn rates (see the module docstring for the math).
 
@@ -229,6 +300,11 @@ def population_model(
         ``kappa_0`` of the residuals' scale ``s_l`` (positive). A constant or any function of
         the data (not of the parameters): the model is the same whatever it is, only NUTS's
         geometry changes; it works best near the pass precision's posterior.
+    residual_centre:
+        ``None`` for the data-scaled residuals above; a :class:`ResidualCentre` (one residual
+        per observed level) samples the observed levels as pilot-centred residuals instead
+        (site ``difficulty_centred``, see the module docstring; ``scale_precision`` is then
+        unused). Needs concrete observed pass rates. The same model either way.
     """
     features = jnp.asarray(features)
     n_levels, n_features = features.shape
@@ -247,11 +323,22 @@ def population_model(
     parts, order = [], []
     if observed.any():
         idx = np.flatnonzero(observed)
-        info = jnp.asarray(_pass_information(pass_rate, observed_levels, idx), dtype=mean_d.dtype)
-        s_l = 1.0 / jnp.sqrt(1.0 / sd_d**2 + scale_precision * info)
-        with numpyro.plate("centred_level", idx.size):
-            scaled = numpyro.sample("difficulty_scaled", dist.Normal(0.0, sd_d / s_l))
-        resid = s_l * scaled
+        info = _pass_information(pass_rate, observed_levels, idx)
+        if residual_centre is None:
+            info = jnp.asarray(info, dtype=mean_d.dtype)
+            s_l = 1.0 / jnp.sqrt(1.0 / sd_d**2 + scale_precision * info)
+            with numpyro.plate("centred_level", idx.size):
+                scaled = numpyro.sample("difficulty_scaled", dist.Normal(0.0, sd_d / s_l))
+            resid = s_l * scaled
+        else:
+            data_resid = _centre_at(residual_centre, observed_levels, idx, info, pass_rate)
+            info = jnp.asarray(info, dtype=mean_d.dtype)
+            precision = 1.0 / sd_d**2 + kappa_p * info
+            t_l = precision**-0.5
+            centre = (kappa_p * info / precision) * jnp.asarray(data_resid, dtype=mean_d.dtype)
+            with numpyro.plate("centred_level", idx.size):
+                v = numpyro.sample("difficulty_centred", dist.Normal(-centre / t_l, sd_d / t_l))
+            resid = centre + t_l * v
         parts.append((_take(mean_d, idx) + resid, resid / sd_d))
         order.append(idx)
     if not observed.all():
@@ -290,6 +377,20 @@ def population_model(
     with numpyro.plate("observed_level", len(observed_levels)):
         numpyro.sample("pass_rate_obs", pass_dist, obs=pass_rate)
         numpyro.sample("churn_rate_obs", churn_dist, obs=churn_observation(churn_rate, n))
+
+
+def _centre_at(centre: ResidualCentre, observed_levels, levels: np.ndarray, info, pass_rate):
+    """``rhat_l`` of ``levels`` (all observed, in that order) from a :class:`ResidualCentre`."""
+    if pass_rate is None or isinstance(pass_rate, jax.core.Tracer):
+        raise ValueError("residual_centre needs the observed pass rates as concrete arrays")
+    if centre.residual.size != len(observed_levels):
+        raise ValueError(
+            f"residual_centre has {centre.residual.size} residuals but there are "
+            f"{len(observed_levels)} observed levels"
+        )
+    row = np.empty(int(np.max(observed_levels)) + 1, dtype=int)
+    row[np.asarray(observed_levels)] = np.arange(len(observed_levels))
+    return centre.data_residual(np.asarray(info), row[levels])
 
 
 def _pass_information(pass_rate, observed_levels, levels: np.ndarray):

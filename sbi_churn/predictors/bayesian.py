@@ -21,7 +21,11 @@ Fitted state (scikit-learn style, trailing underscore):
     what each entry of ``difficulty_coef`` multiplies: the feature names, then
     ``"level position"`` with ``position_trend``;
 ``observed_levels_``, ``observed_``
-    levels with telemetry and their Human rows (``pass_rate``, ``churn_rate``, ``players``).
+    levels with telemetry and their Human rows (``pass_rate``, ``churn_rate``, ``players``);
+``scale_precision_``, ``residual_centre_``
+    the coordinates NUTS sampled the observed residuals in: ``kappa_0`` of the data-scaled
+    residuals (``None`` with pilot-centred ones) and the
+    :class:`~sbi_churn.population.bayes_model.ResidualCentre` (``None`` without).
 
 Predictions for a sequence: each level that is a level of the fitted sequence (same position and
 same features) keeps its posterior ``difficulty_eps`` draws; any other level (appended, inserted,
@@ -46,6 +50,7 @@ from .bayes_predictive import PredictiveMixin
 
 __all__ = [
     "BayesianPopulationPredictor",
+    "check_residual_centre",
     "check_scale_precision",
     "choose_chain_method",
     "reclaim_compiled_code",
@@ -152,7 +157,18 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         on the bundled forecast (134 levels, pass precision about 120) it took the fit from
         142 s to 343 s, the smallest bulk ESS of a global 156 against 159. Use it when a fit
         diverges and its ``pass_precision`` is far from 100. The value used is
-        ``scale_precision_``.
+        ``scale_precision_``. Leave it ``None`` with ``residual_centre``.
+    residual_centre:
+        ``None`` (the data-scaled residuals above), ``"pilot"`` or a mapping with
+        ``residual`` (one per level with telemetry, in level order), ``pass_precision`` and
+        ``difficulty_sd``: sample the observed residuals *pilot-centred* (see
+        :func:`~sbi_churn.population.bayes_model.population_model`), centred on what a short
+        pilot run (as for ``scale_precision``) says each level's data imply, with widths that
+        follow the sampled pass precision. The same model in coordinates that follow both its
+        pass precision and its difficulty spread; with ``target_accept=0.95`` it met every
+        diagnostics target of the 168-level benchmark where the default did not (module
+        docstring of ``bayes_model``). The centre used is ``residual_centre_``; a stored model
+        keeps it as numbers, so loading runs no pilot.
     seed:
         Seed of the sampler and of the predictive draws.
     progress_bar:
@@ -175,6 +191,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         chain_method: str = "auto",
         position_trend: bool = False,
         scale_precision: float | str | None = None,
+        residual_centre: str | dict | None = None,
         seed: int = 0,
         progress_bar: bool = False,
     ) -> None:
@@ -189,6 +206,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         self.chain_method = chain_method
         self.position_trend = position_trend
         self.scale_precision = scale_precision
+        self.residual_centre = residual_centre
         self.seed = seed
         self.progress_bar = progress_bar
 
@@ -198,7 +216,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         import jax
         from numpyro.infer import MCMC, NUTS, init_to_median
 
-        from ..population.bayes_model import SCALE_PRECISION, population_model
+        from ..population.bayes_model import SCALE_PRECISION, ResidualCentre, population_model
 
         reclaim_compiled_code()  # the earlier fits' programs, before this one adds its own
         method = choose_chain_method(self.num_chains, self.chain_method)
@@ -215,6 +233,13 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         kappa_0 = check_scale_precision(
             SCALE_PRECISION if self.scale_precision is None else self.scale_precision
         )
+        centre = check_residual_centre(self.residual_centre, len(self.observed_levels_))
+        if centre is not None and self.scale_precision is not None:
+            raise SbiChurnError(
+                "scale_precision and residual_centre set the observed residuals' coordinates "
+                "two ways; give one of them (residual_centre follows the sampled pass "
+                "precision, so it needs no kappa_0)"
+            )
         self.model_kwargs_ = self._model_kwargs(self._standardise(raw))
 
         def sampler(warmup: int, draws: int, chains: int, chain_method: str) -> MCMC:
@@ -236,7 +261,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
                 progress_bar=self.progress_bar,
             )
 
-        if kappa_0 == "pilot":
+        if kappa_0 == "pilot" or centre == "pilot":
             # A function of the data alone (and the seed), so the posterior is unchanged.
             pilot = sampler(self.PILOT_WARMUP, self.PILOT_DRAWS, 1, "sequential")
             pilot.run(
@@ -244,9 +269,24 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
                 **self.model_kwargs_,
                 scale_precision=SCALE_PRECISION,
             )
-            kappa_0 = float(np.median(np.asarray(pilot.get_samples()["pass_precision"])))
-        self.scale_precision_ = kappa_0
-        self.model_kwargs_["scale_precision"] = kappa_0
+            draws = {k: np.asarray(v, dtype=float) for k, v in pilot.get_samples().items()}
+            if kappa_0 == "pilot":
+                kappa_0 = float(np.median(draws["pass_precision"]))
+            if centre == "pilot":
+                at = self.model_kwargs_["observed_levels"]
+                residual = draws["difficulty_eps"][:, at] * draws["difficulty_sd"][:, None]
+                centre = ResidualCentre(
+                    residual.mean(axis=0),
+                    float(np.median(draws["pass_precision"])),
+                    float(np.median(draws["difficulty_sd"])),
+                )
+        if centre is None:
+            self.scale_precision_ = kappa_0
+            self.model_kwargs_["scale_precision"] = kappa_0
+        else:
+            self.scale_precision_ = None
+            self.model_kwargs_["residual_centre"] = centre
+        self.residual_centre_ = centre
         self.mcmc_ = sampler(self.num_warmup, self.num_samples, self.num_chains, method)
         self.mcmc_.run(
             jax.random.PRNGKey(self.seed),
@@ -372,6 +412,36 @@ def check_scale_precision(value: float | str) -> float | str:
     if not (np.isfinite(kappa_0) and kappa_0 > 0):
         raise SbiChurnError(f"scale_precision must be a positive number or 'pilot'; got {value!r}")
     return kappa_0
+
+
+def check_residual_centre(value: Any, n_observed: int | None = None) -> Any:
+    """``None``, ``"pilot"`` or a :class:`~sbi_churn.population.bayes_model.ResidualCentre`
+    (from one or a mapping with its fields, ``residual`` holding ``n_observed`` numbers),
+    else an error naming what is wrong."""
+    from ..population.bayes_model import ResidualCentre
+
+    if value is None or value == "pilot":
+        return value
+    if isinstance(value, ResidualCentre):
+        fields = value.to_dict()
+    elif isinstance(value, dict) and set(value) == {"residual", "pass_precision", "difficulty_sd"}:
+        fields = value
+    else:
+        raise SbiChurnError(
+            "residual_centre must be None, 'pilot' or a mapping with residual, pass_precision "
+            f"and difficulty_sd; got {value!r:.200}"
+        )
+    try:
+        centre = ResidualCentre(**fields)
+    except (TypeError, ValueError) as error:
+        raise SbiChurnError(f"bad residual_centre: {error}") from None
+    if n_observed is not None and centre.residual.size != n_observed:
+        raise SbiChurnError(
+            f"residual_centre has {centre.residual.size} residuals but the Human table has "
+            f"{n_observed} levels with telemetry; a centre belongs to the telemetry it was "
+            "fitted on"
+        )
+    return centre
 
 
 def _to_host(arrays: dict) -> dict[str, np.ndarray]:
