@@ -83,7 +83,7 @@ configuration (168 levels simulated from the model, 4 chains x (1000 + 1000),
 coordinates at ``target_accept=0.85``, the smallest bulk ESS of a global went from 87 to 479
 on data seed 2026 (pass precision about 240; divergences 8 to 2, R-hat 1.05 to 1.01), from
 331 to 779 on seed 7 and from 124 to 321 on seed 23 (divergences 19 to 3, R-hat 1.027 to
-1.019), and was 599 on seed 11, at 1.2-1.4 times the wall time
+1.019) and from 255 to 599 on seed 11 (R-hat 1.022 to 1.004), at 1.15-1.4 times the CPU time
 (``benchmarks/results/bench_bayes_fit_168.txt``). On the bundled forecast, whose pass
 precision is near ``kappa_0``, it was no clear gain, so it is an option, not the default.
 
