@@ -40,6 +40,7 @@ def fitted(tmp_path_factory):
 def test_fit_writes_posterior_tables_diagnostics_plots_and_a_linking_report(fitted):
     root, _, _ = fitted
     out = root / "fit"
+    assert "residual scale kappa_0 100" in (out / "report.md").read_text()
     for name in (
         "posterior.nc",
         "model.json",
@@ -150,3 +151,4 @@ def test_fit_with_pilot_centred_residuals_stores_the_centre_it_used(fitted, tmp_
     params = json.loads((tmp_path / "fit" / "model.json").read_text())["params"]
     assert len(params["residual_centre"]["residual"]) == N_TELEMETRY
     assert params["scale_precision"] is None
+    assert "observed residuals pilot-centred" in (tmp_path / "fit" / "report.md").read_text()

@@ -9,6 +9,7 @@ import click
 from ._options import nuts_options
 from ._posterior_report import (
     model_parameters,
+    residual_coordinates,
     write_diagnostics,
     write_plots,
     write_predictions,
@@ -130,7 +131,8 @@ def fit(
     settings = (
         f"{chains} chains x ({warmup} warm-up + {draws} draws), seed {seed}, "
         f"target_accept {target_accept}, max tree depth {max_tree_depth}, type grid "
-        f"{grid_skill} skills x {grid_failures} failures, {interval:.0%} intervals"
+        f"{grid_skill} skills x {grid_failures} failures, "
+        f"{residual_coordinates(predictor)}, {interval:.0%} intervals"
     )
     write_report(
         out_dir,

@@ -114,6 +114,7 @@ def forecast(
     from ..predictors.bayesian import BayesianPopulationPredictor
     from ._posterior_report import (
         model_parameters,
+        residual_coordinates,
         write_diagnostics,
         write_plots,
         write_report,
@@ -193,7 +194,7 @@ def forecast(
             f"forecast as if new and checked against their held-back telemetry. "
             f"NUTS {chains} chains x ({warmup} warm-up + {draws} draws), seed {seed}; "
             f"difficulty trend in level position {'on' if position_trend else 'off'}; "
-            f"{_residual_coordinates(result.bayesian)}; "
+            f"{residual_coordinates(result.bayesian)}; "
             f"{interval:.0%} credible intervals. Wall time {wall:.0f} s.",
             "",
             "![forecast](forecast.png)",
@@ -224,14 +225,6 @@ def forecast(
         click.secho(f"Warning: {warning}", fg="yellow", err=True)
     verdict = "all diagnostics passed" if report.ok else f"{len(report.warnings)} warning(s)"
     click.echo(f"\nWrote {out_dir / 'report.md'} ({verdict}) in {wall:.0f} s.")
-
-
-def _residual_coordinates(bayesian) -> str:
-    """How the fit sampled the observed residuals, for the report."""
-    if bayesian.residual_centre_ is not None:
-        return "observed residuals pilot-centred"
-    pilot = " (from a pilot run)" if bayesian.scale_precision == "pilot" else ""
-    return f"residual scale kappa_0 {bayesian.scale_precision_:.4g}{pilot}"
 
 
 def _comparison_predictors(names: str) -> dict:
