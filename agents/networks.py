@@ -124,6 +124,7 @@ class SpatialPolicy(nn.Module):
                 f"got {n_actions} actions over a {h} x {w} grid"
             )
         self.factor = taps // h
+        self.grid_channels = c
         self.trunk = nn.Sequential(
             _layer(nn.Conv2d(c + vector_dim, width, 3, padding=1)),
             nn.ReLU(),
@@ -220,7 +221,8 @@ class _Conv:
         self.out_shape = (self.out, ho, wo)
         self.shape = shape
 
-    def __call__(self, x: np.ndarray) -> np.ndarray:
+    def __call__(self, x: np.ndarray, add: np.ndarray | None = None) -> np.ndarray:
+        """``relu(conv(x) + add)``, ``add`` ``(O, H' W')`` (or ``None``) before the ReLU."""
         if x.shape != self.shape:
             self._prepare(x.shape)
         p = self.pad
@@ -230,6 +232,8 @@ class _Conv:
             self.padded[...] = x
         np.copyto(self.cols_view, self.windows)
         out = self.weight @ self.cols
+        if add is not None:
+            out += add
         np.maximum(out, 0.0, out=out)
         return out.reshape(self.out_shape)
 
@@ -250,10 +254,27 @@ class NumpyPolicyHead:
         self.spatial = agent.policy_head == "spatial"
         if self.spatial:  # SpatialPolicy: the trunk's convolutions, then a 1 x 1 one
             head = agent.policy
+            convs = [m for m in head.trunk if isinstance(m, nn.Conv2d)]
+            first = convs[0]
+            n_grid = head.grid_channels
+            # The first convolution reads the grid's channels and the goal vector broadcast
+            # over the grid. A constant channel's convolution is the vector entry times a
+            # fixed response (the kernel summed over the taps inside the zero-padded border),
+            # so the vector's share is one (D,) x (D, O H W) product with the responses
+            # precomputed, and the im2col product covers the grid's channels only: 12 of the
+            # 32 input channels of the ladder policy.
+            self.grid_conv = _Conv(
+                arr(first.weight[:, :n_grid]),
+                arr(first.bias),
+                int(first.stride[0]),
+                int(first.padding[0]),
+            )
+            self._vector_weight = first.weight[:, n_grid:].detach()
+            self._vector_conv = (first.stride, first.padding)
+            self._vector_response: np.ndarray | None = None
             self.convs = [
                 _Conv(arr(m.weight), arr(m.bias), int(m.stride[0]), int(m.padding[0]))
-                for m in head.trunk
-                if isinstance(m, nn.Conv2d)
+                for m in convs[1:]
             ]
             self.out_weight = arr(head.out.weight)[:, :, 0, 0]  # (1, width)
             self.out_bias = arr(head.out.bias)
@@ -298,10 +319,25 @@ class NumpyPolicyHead:
         out += self.policy_bias
         return out
 
+    def _vector_responses(self, height: int, width: int) -> np.ndarray:
+        """``(D, O H' W')``: the first convolution (no bias) of each vector channel set to 1
+        over an ``height x width`` grid, zero-padded like the layer."""
+        d = self._vector_weight.shape[1]
+        ones = torch.eye(d)[:, :, None, None].expand(d, d, height, width)
+        stride, padding = self._vector_conv
+        with torch.no_grad():
+            out = torch.nn.functional.conv2d(
+                ones, self._vector_weight, stride=stride, padding=padding
+            )
+        return np.ascontiguousarray(out.reshape(d, -1).numpy(), dtype=np.float32)
+
     def _spatial(self, image: np.ndarray, vector: np.ndarray) -> np.ndarray:
         grid = np.asarray(image, dtype=np.float32)
         v = np.asarray(vector, dtype=np.float32)
-        x = np.concatenate([grid, np.broadcast_to(v[:, None, None], (len(v), *grid.shape[1:]))])
+        response = self._vector_response
+        if response is None or response.shape[1] != self.grid_conv.out * grid[0].size:
+            response = self._vector_response = self._vector_responses(*grid.shape[1:])
+        x = self.grid_conv(grid, add=(v @ response).reshape(self.grid_conv.out, -1))
         for conv in self.convs:
             x = conv(x)
         cells = (self.out_weight @ x.reshape(x.shape[0], -1) + self.out_bias[:, None])[0]
