@@ -247,9 +247,7 @@ def main() -> None:
         residual_centre=args.residual_centre,
     )
     coordinates = "pilot-centred" if args.residual_centre else "data-scaled"
-    say(
-        f"ours: start, target_accept {args.target_accept}, {coordinates} residuals, {_load()}"
-    )
+    say(f"ours: start, target_accept {args.target_accept}, {coordinates} residuals, {_load()}")
     start, cpu = time.perf_counter(), _cpu()
     model.fit(features, human)
     ours_wall, ours_cpu = time.perf_counter() - start, _cpu() - cpu
