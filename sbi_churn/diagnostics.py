@@ -29,8 +29,11 @@ import pandas as pd
 
 from . import arviz_compat as azc
 
-__all__ = ["THRESHOLDS", "DiagnosticsReport", "diagnose"]
+__all__ = ["LOO_MIN_DRAWS", "THRESHOLDS", "DiagnosticsReport", "diagnose"]
 
+#: Fewest posterior draws (chains x draws) for PSIS-LOO: with fewer, the Pareto tail of the
+#: importance weights has under 5 draws (ArviZ 1.x refuses it; ArviZ 0.x fits it regardless).
+LOO_MIN_DRAWS = 25
 #: The limits each check uses (see the module docstring).
 THRESHOLDS = {"r_hat": 1.01, "ess_bulk": 400.0, "ess_tail": 400.0, "bfmi": 0.3, "pareto_k": 0.7}
 
@@ -166,7 +169,9 @@ def diagnose(obj: Any, var_names: list[str] | None = None) -> DiagnosticsReport:
     divergences = azc.divergences(obj) if stats is not None and "diverging" in stats else None
     bfmi = azc.bfmi(obj)
     loo = {}
-    if "log_likelihood" in azc.groups(obj):
+    has_ll = "log_likelihood" in azc.groups(obj)
+    too_few = n_chains * n_draws < LOO_MIN_DRAWS
+    if has_ll and not too_few:
         sites = sorted(azc.group(obj, "log_likelihood").data_vars)
         for site in sites:
             loo[site] = azc.loo(obj, site)
@@ -187,7 +192,13 @@ def diagnose(obj: Any, var_names: list[str] | None = None) -> DiagnosticsReport:
             "E-BFMI: the sampler did not record energies; run NUTS with "
             "extra_fields=('diverging', 'energy') to check it."
         )
-    if not loo:
+    if has_ll and too_few:
+        report.notes.append(
+            f"PSIS-LOO: skipped, {n_chains * n_draws} posterior draws are too few to fit the "
+            f"Pareto tail of the importance weights (at least {LOO_MIN_DRAWS}); run more "
+            "draws (--draws)."
+        )
+    elif not loo:
         report.notes.append("PSIS-LOO: the posterior has no log_likelihood group.")
     return report
 

@@ -103,6 +103,17 @@ def test_missing_energy_is_reported_as_not_recorded_not_as_a_failure():
     assert any("extra_fields=('diverging', 'energy')" in n for n in report.notes)
 
 
+def test_too_few_draws_for_psis_loo_skip_it_with_a_note_on_both_stacks():
+    rng = np.random.default_rng(5)
+    obj = azc.from_draws(
+        {"mu": rng.standard_normal((1, 20))},
+        log_likelihood={"y_obs": -1.0 + 0.05 * rng.standard_normal((1, 20, N_LEVELS))},
+    )
+    report = diagnose(obj)
+    assert report.loo == {}
+    assert any("PSIS-LOO: skipped, 20 posterior draws are too few" in n for n in report.notes)
+
+
 def test_an_influential_level_gives_a_pareto_k_warning_naming_it():
     rng = np.random.default_rng(5)
     ll = -1.0 + 0.05 * rng.standard_normal((N_CHAINS, N_DRAWS, N_LEVELS))
