@@ -379,6 +379,13 @@ def population_model(
         numpyro.sample("churn_rate_obs", churn_dist, obs=churn_observation(churn_rate, n))
 
 
+def _observed_rows(observed_levels) -> np.ndarray:
+    """``row[l]``: the position of level ``l`` in ``observed_levels`` (0-based levels)."""
+    row = np.empty(int(np.max(observed_levels)) + 1, dtype=int)
+    row[np.asarray(observed_levels)] = np.arange(len(observed_levels))
+    return row
+
+
 def _centre_at(centre: ResidualCentre, observed_levels, levels: np.ndarray, info, pass_rate):
     """``rhat_l`` of ``levels`` (all observed, in that order) from a :class:`ResidualCentre`."""
     if pass_rate is None or isinstance(pass_rate, jax.core.Tracer):
@@ -388,8 +395,7 @@ def _centre_at(centre: ResidualCentre, observed_levels, levels: np.ndarray, info
             f"residual_centre has {centre.residual.size} residuals but there are "
             f"{len(observed_levels)} observed levels"
         )
-    row = np.empty(int(np.max(observed_levels)) + 1, dtype=int)
-    row[np.asarray(observed_levels)] = np.arange(len(observed_levels))
+    row = _observed_rows(observed_levels)
     return centre.data_residual(np.asarray(info), row[levels])
 
 
@@ -402,8 +408,7 @@ def _pass_information(pass_rate, observed_levels, levels: np.ndarray):
     """
     if pass_rate is None:
         return np.full(levels.size, 0.25)
-    row = np.empty(int(np.max(observed_levels)) + 1, dtype=int)
-    row[np.asarray(observed_levels)] = np.arange(len(observed_levels))
+    row = _observed_rows(observed_levels)
     xp = jnp if isinstance(pass_rate, jax.core.Tracer) else np
     rates = xp.asarray(pass_rate) if xp is jnp else np.asarray(pass_rate, dtype=float)
     p_hat = xp.clip(rates[row[levels]], 0.02, 0.98)
