@@ -109,6 +109,31 @@ def planning_moves(levels, moves_per_level: int):
     return moves, seconds, steps
 
 
+def compiled_kernels(levels, moves_per_level: int, rounds: int = 3) -> None:
+    """Planning moves/s with the compiled kernels (:mod:`sbi_churn.env.kernels`) and with the
+    numpy code they replace, alternating in this process (best of ``rounds`` each); the same
+    moves, so the ratio is the kernels' share alone."""
+    try:
+        from sbi_churn.env import kernels
+    except ImportError:  # before the kernels existed (baseline runs)
+        return
+    if not kernels.AVAILABLE:
+        print("compiled kernels: numba is not installed, the game runs its numpy code")
+        return
+    rates = {True: [], False: []}
+    for _ in range(rounds):
+        for compiled in (True, False):
+            kernels.AVAILABLE = compiled
+            moves, seconds, _ = planning_moves(levels, moves_per_level)
+            rates[compiled].append(moves / seconds)
+    kernels.AVAILABLE = True
+    on, off = max(rates[True]), max(rates[False])
+    print(
+        f"planning moves/s, compiled kernels {on:.0f} against numpy {off:.0f} "
+        f"(x{on / off:.2f}, best of {rounds} alternating)"
+    )
+
+
 def snapshot_restore_us(level, reps: int = 400, repeats: int = 7) -> tuple[float, float, float]:
     """Best-of-``repeats`` mean microseconds of snapshot, restore, restore with a reseed (the
     best of several repeats filters out the time slices a loaded machine takes away)."""
@@ -252,6 +277,7 @@ def main() -> None:
             f"{name:38s}{rate:10.0f}{sum(steps) / moves:12.1f}{bound_rate:17.0f}"
             f"{rate / bound_rate:10.2f}"
         )
+    compiled_kernels(levels, per_level)
     snap, restore, reseed = snapshot_restore_us(levels[len(levels) // 2])
     print(f"snapshot {snap:.1f} us, restore {restore:.1f} us, restore with reseed {reseed:.1f} us")
     trials = max(1, args.agreement_trials // len(levels))

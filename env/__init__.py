@@ -10,6 +10,8 @@ An open stand-in for the paper's Angry Birds Dream Blast (Roohi et al. 2021, Sec
 - Levels (:mod:`.levels`): :class:`Level`, :func:`load_level`, :class:`LevelError`; the ladder
   (:mod:`.ladder`): :func:`ladder`, :func:`generate_ladder`, :func:`write_ladder`.
 - Reference policies (:mod:`.policies`).
+- Compiled hot loops (:mod:`.kernels`, numba): touching groups, legal taps, respawn stacking;
+  the numpy code they replace is the reference and the fallback, with the same results.
 
 Additions beyond the agreed interface: ``BlastGame.reset(seed)``, ``legal_targets()`` (legal
 actions and the item each acts on), ``resolve_tap(a)``, ``tap_items()``, ``tap_item(a)``,

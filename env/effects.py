@@ -23,6 +23,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from . import kernels
 from .physics import RADIUS
 
 __all__ = [
@@ -37,6 +38,7 @@ __all__ = [
     "blast",
     "booster_for",
     "group_labels",
+    "group_labels_numpy",
     "touched_by",
     "touching",
     "touching_groups",
@@ -133,9 +135,19 @@ def touching_groups(pairs: np.ndarray, kind: np.ndarray, color: np.ndarray) -> n
 
 
 def group_labels(pos: np.ndarray, kind: np.ndarray, color: np.ndarray) -> np.ndarray:
-    """``touching_groups(touching_pairs(pos), kind, color)`` without the touching pairs of
-    different colours or kinds: only the pairs of equal :func:`_group_code` are measured (a
-    fifth of them on a five-colour board), the same labels for less work."""
+    """``touching_groups(touching_pairs(pos), kind, color)``: per item ``(n,)`` the lowest
+    index of its same-colour touching group of >= 2 bubbles, else -1. Compiled
+    (:func:`sbi_churn.env.kernels.group_labels`) where numba is installed, else
+    :func:`group_labels_numpy`; the same labels."""
+    if kernels.AVAILABLE:
+        return kernels.group_labels(pos, kind, color)
+    return group_labels_numpy(pos, kind, color)
+
+
+def group_labels_numpy(pos: np.ndarray, kind: np.ndarray, color: np.ndarray) -> np.ndarray:
+    """:func:`group_labels` in numpy, without the touching pairs of different colours or
+    kinds: only the pairs of equal :func:`_group_code` are measured (a fifth of them on a
+    five-colour board), the same labels for less work."""
     n = len(kind)
     i, j = _upper_pairs(n)
     code = _group_code(kind, color)

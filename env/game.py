@@ -28,6 +28,7 @@ import numpy as np
 from sbi_churn.errors import SbiChurnError
 
 from . import effects as fx
+from . import kernels
 from .board import initial_board
 from .levels import Level, load_level
 from .physics import FIDELITIES, RADIUS, Pile
@@ -353,6 +354,35 @@ class BlastGame:
         """:meth:`legal_actions` and, for each, the item ``(m,)`` its tap acts on."""
         labels = self.group_labels()
         targets = self.target_mask()
+        if kernels.AVAILABLE:
+            target, key, cells = kernels.legal_candidates(
+                self.pos, labels, self.kind, self.width, self.height
+            )
+            hit = self._nearest(self._tap_points_x2[cells])
+            cells_ok, hit_ok, missing = kernels.first_valid_taps(labels, targets, key, cells, hit)
+        else:
+            target, key, cells, hit, cells_ok, hit_ok, missing = self._valid_taps_numpy(
+                labels, targets
+            )
+        if _any(missing):  # taps that miss every target snap to the nearest target
+            d = self._tap_points_x2[cells[missing]] @ self.pos[target].T
+            d += (self.pos[target] ** 2).sum(1)
+            snapped = target[d.argmin(axis=1)]
+            snap_key = np.where(labels[snapped] >= 0, labels[snapped], snapped)
+            mine = snap_key == key[missing]
+            _, extra = np.unique(key[missing][mine], return_index=True)
+            cells_ok = np.concatenate([cells_ok, cells[missing][mine][extra]])
+            hit_ok = np.concatenate([hit_ok, snapped[mine][extra]])
+        if len(cells_ok) == 0 and len(target):  # every target's own cell hits another one
+            cell = int(cells[0])
+            cells_ok, hit_ok = np.array([cell]), np.array([self.resolve_tap(cell)[0]])
+        order = cells_ok.argsort()
+        return cells_ok[order], hit_ok[order]
+
+    def _valid_taps_numpy(self, labels: np.ndarray, targets: np.ndarray) -> tuple:
+        """:func:`~sbi_churn.env.kernels.legal_candidates` and
+        :func:`~sbi_churn.env.kernels.first_valid_taps` in numpy (the reference, and the
+        path without numba): ``(target, key, cells, hit, cells_ok, hit_ok, missing)``."""
         target = targets.nonzero()[0]
         owner = np.where(labels >= 0, labels, self._item_index)  # group label or booster id
         key = owner[target]
@@ -374,20 +404,7 @@ class BlastGame:
             covered = np.zeros(self.n_items, dtype=bool)
             covered[keys] = True
             missing &= ~covered[key]
-        if _any(missing):  # taps that miss every target snap to the nearest target
-            d = self._tap_points_x2[cells[missing]] @ self.pos[target].T
-            d += (self.pos[target] ** 2).sum(1)
-            snapped = target[d.argmin(axis=1)]
-            snap_key = np.where(labels[snapped] >= 0, labels[snapped], snapped)
-            mine = snap_key == key[missing]
-            _, extra = np.unique(key[missing][mine], return_index=True)
-            cells_ok = np.concatenate([cells_ok, cells[missing][mine][extra]])
-            hit_ok = np.concatenate([hit_ok, snapped[mine][extra]])
-        if len(cells_ok) == 0 and len(target):  # every target's own cell hits another one
-            cell = int(cells[0])
-            cells_ok, hit_ok = np.array([cell]), np.array([self.resolve_tap(cell)[0]])
-        order = cells_ok.argsort()
-        return cells_ok[order], hit_ok[order]
+        return target, key, cells, hit, cells_ok, hit_ok, missing
 
     def _cell_of(self, points: np.ndarray) -> np.ndarray:
         """Grid cell ``(m,)`` of each point ``(m, 2)`` px: column ``x / width * 32``, row
@@ -561,6 +578,10 @@ class BlastGame:
         # Highest staying item within 1.8 R of each new column, then stack the new items in
         # order on top of it and of each other (the same maxima a one-by-one scan finds).
         reach = 1.8 * RADIUS
+        if kernels.AVAILABLE:
+            pos[order, 0] = xs
+            pos[order, 1] = kernels.stack_heights(stay[:, 0], stay[:, 1], xs, reach, -RADIUS)
+            return
         window = np.abs(stay[:, 0] - xs[:, None]) < reach
         tops = _max(np.where(window, stay[:, 1], -np.inf), axis=1, initial=-np.inf)
         placed: list[tuple[float, float]] = []

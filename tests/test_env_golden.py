@@ -150,6 +150,17 @@ def test_taps_replayed_from_a_restored_snapshot_give_the_same_moves(fidelity):
         np.testing.assert_array_equal(game.pos, pos)
 
 
+def test_without_the_compiled_kernels_the_game_replays_the_same_fingerprints(monkeypatch):
+    # The numpy code the kernels replace is the fallback where numba is missing: same game.
+    from sbi_churn.env import kernels
+
+    monkeypatch.setattr(kernels, "AVAILABLE", False)
+    for key in [(140, 4, "goal_greedy"), (77, 3, "any_tap")]:
+        assert fingerprint(*key) == GOLDEN[key]
+    key = (140, 10, "goal_greedy")
+    assert fingerprint(*key, fidelity="planning") == GOLDEN_PLANNING[key]
+
+
 if __name__ == "__main__":  # prints the tables to paste above when a change is intended
     for key in GOLDEN:
         print(f"    {key!r}: {fingerprint(*key)!r},")
