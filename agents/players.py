@@ -224,19 +224,10 @@ def _masked_draw(game: Any, cdf: np.ndarray, rng: np.random.Generator) -> int:
     """A tap drawn with probability ``diff(cdf)`` restricted to ``game.action_mask()`` (see
     :func:`drl_rollout_policy`); ``cdf`` ``(n_actions,)`` is the unnormalised cumulative sum."""
     last = len(cdf) - 1
-    if hasattr(game, "tap_item"):  # the blast game checks one tap at a time
-        targets = game.target_mask()
-        total = cdf[-1]
-        # A peaked policy redraws the same few taps: each tap's verdict is looked up once
-        # (a move draws ~21 taps, ~11 of them distinct, on level 140).
-        verdict: dict[int, bool] = {}
-        for _ in range(_MAX_DRAWS):
-            tap = min(int(cdf.searchsorted(rng.random() * total, side="right")), last)
-            valid = verdict.get(tap)
-            if valid is None:
-                valid = verdict[tap] = bool(targets[game.tap_item(tap)])
-            if valid:
-                return tap
+    if hasattr(game, "draw_target_tap"):  # the blast game checks one tap at a time
+        tap = game.draw_target_tap(cdf, rng, _MAX_DRAWS)
+        if tap >= 0:
+            return tap
     mask = game.action_mask()
     if not mask.any():  # every target out of the taps' reach: the taps that snap to one
         mask = np.zeros_like(mask)

@@ -314,6 +314,33 @@ class BlastGame:
         score += self._item_sq()
         return int(score.argmin())
 
+    def draw_target_tap(self, cdf: np.ndarray, rng: np.random.Generator, max_draws: int) -> int:
+        """A tap drawn with probabilities ``diff(cdf)`` (``cdf`` ``(1024,)`` the unnormalised
+        cumulative weights), redrawn until the item nearest to it is a target, at most
+        ``max_draws`` times; -1 if no draw was (a planner's rejection sampler: accepted taps
+        follow the weights restricted to the targets' taps). One ``rng.random()`` a draw;
+        nearest as :meth:`resolve_tap` measures it. Compiled where numba is installed."""
+        targets = self.target_mask()
+        if kernels.AVAILABLE:
+            return int(
+                kernels.draw_target_tap(cdf, targets, self.tap_points, self.pos, rng, max_draws)
+            )
+        last = len(cdf) - 1
+        total = cdf[-1]
+        # A peaked policy redraws the same few taps: each tap's verdict is looked up once.
+        verdict: dict[int, bool] = {}
+        x, y = self.pos[:, 0], self.pos[:, 1]
+        for _ in range(max_draws):
+            tap = min(int(cdf.searchsorted(rng.random() * total, side="right")), last)
+            valid = verdict.get(tap)
+            if valid is None:
+                tx, ty = self._tap_xy[tap]
+                dx, dy = x - tx, y - ty
+                valid = verdict[tap] = bool(targets[(dx * dx + dy * dy).argmin()])
+            if valid:
+                return tap
+        return -1
+
     def _nearest(self, points_x2: np.ndarray) -> np.ndarray:
         """Nearest item to each point, given ``-2 * points`` ``(m, 2)``: argmin of
         ``|p|^2 - 2 t.p`` by one small matrix product (3x faster than a k-d tree here)."""
@@ -489,15 +516,22 @@ class BlastGame:
         crate_hit = None  # None: no crate was hit (the level may have none at all)
         if kind[t] == fx.BUBBLE:
             labels = self.group_labels()  # cached: resolve_tap computed them
-            popped_bubbles = labels == labels[t]
-            made = fx.booster_for(np.count_nonzero(popped_bubbles))
-            removed = popped_bubbles
             popped_balloons = None
-            if self._has_obstacles:  # balloons and crates never spawn: a level without them
+            if not self._has_obstacles:  # balloons and crates never spawn: a level without them
+                popped_bubbles = labels == labels[t]
+                removed = popped_bubbles
+            elif kernels.AVAILABLE:
+                popped_bubbles, popped_balloons, crate_hit = kernels.pop_group(
+                    pos, kind, color, labels, t
+                )
+                removed = popped_bubbles | popped_balloons
+            else:
+                popped_bubbles = labels == labels[t]
                 near = fx.touching(pos, popped_bubbles)  # a group's members touch each other
                 popped_balloons = near & (kind == fx.BALLOON) & (color == color[t])
                 crate_hit = near & (kind == fx.CRATE)
                 removed = popped_bubbles | popped_balloons
+            made = fx.booster_for(np.count_nonzero(popped_bubbles))
         else:
             hit, fired = fx.blast(pos, kind, color, self.aux, self.touching_pairs, t)
             popped_bubbles = hit & (kind == fx.BUBBLE)
@@ -567,21 +601,32 @@ class BlastGame:
         if k == 0:
             return
         rng, pos = self.rng, self.pos
-        self.color[slots] = self._weights_cdf.searchsorted(rng.random(k), "right")
+        colors = self._weights_cdf.searchsorted(rng.random(k), "right")
         jitter = rng.uniform(-0.15 * RADIUS, 0.15 * RADIUS, k)
+        # Highest staying item within 1.8 R of each new column, then stack the new items in
+        # order on top of it and of each other (the same maxima a one-by-one scan finds).
+        reach = 1.8 * RADIUS
+        if kernels.AVAILABLE:
+            kernels.respawn(
+                pos,
+                self.kind,
+                self.color,
+                self.hp,
+                self.aux,
+                remove,
+                colors,
+                jitter,
+                self.width,
+                reach,
+            )
+            return
+        self.color[slots] = colors
         self.kind[slots], self.hp[slots], self.aux[slots] = fx.BUBBLE, 0, 0
         stay = pos[~remove]
         old = pos[slots]
         by_height = old[:, 1].argsort(kind="stable")
         order = slots[by_height]
         xs = np.minimum(np.maximum(old[by_height, 0] + jitter, RADIUS), self.width - RADIUS)
-        # Highest staying item within 1.8 R of each new column, then stack the new items in
-        # order on top of it and of each other (the same maxima a one-by-one scan finds).
-        reach = 1.8 * RADIUS
-        if kernels.AVAILABLE:
-            pos[order, 0] = xs
-            pos[order, 1] = kernels.stack_heights(stay[:, 0], stay[:, 1], xs, reach, -RADIUS)
-            return
         window = np.abs(stay[:, 0] - xs[:, None]) < reach
         tops = _max(np.where(window, stay[:, 1], -np.inf), axis=1, initial=-np.inf)
         placed: list[tuple[float, float]] = []

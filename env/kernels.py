@@ -25,14 +25,24 @@ try:
 except ImportError:  # pragma: no cover - numba is in the game extra
     numba = None
 
-__all__ = ["AVAILABLE", "first_valid_taps", "group_labels", "legal_candidates", "stack_heights"]
+__all__ = [
+    "AVAILABLE",
+    "compact_grid",
+    "draw_target_tap",
+    "first_valid_taps",
+    "group_labels",
+    "legal_candidates",
+    "pop_group",
+    "respawn",
+    "stack_heights",
+]
 
 #: Whether the compiled kernels are in use (numba imported).
 AVAILABLE = numba is not None
 
 _TOUCH2 = (2.2 * RADIUS) ** 2  # effects.TOUCH2, repeated: effects imports this module
 _GRID = 32
-_BUBBLE, _ROCKET = 0, 3  # effects.BUBBLE, effects.ROCKET
+_BUBBLE, _BALLOON, _CRATE, _ROCKET = 0, 1, 2, 3  # as in effects
 
 
 def _jit(function):
@@ -156,3 +166,130 @@ def stack_heights(stay_x, stay_y, xs, reach, floor):  # pragma: no cover - compi
             top = floor
         placed[a] = top + 2 * RADIUS + 0.5
     return placed
+
+
+@_jit
+def _nearest_item(pos, x, y):  # pragma: no cover - compiled
+    """The item nearest to ``(x, y)``: the first argmin of ``dx^2 + dy^2`` (as
+    :meth:`BlastGame.resolve_tap` computes it)."""
+    best, best_d2 = 0, np.inf
+    for k in range(pos.shape[0]):
+        dx = pos[k, 0] - x
+        dy = pos[k, 1] - y
+        d2 = dx * dx + dy * dy
+        if d2 < best_d2:
+            best, best_d2 = k, d2
+    return best
+
+
+@_jit
+def draw_target_tap(cdf, targets, tap_xy, pos, rng, max_draws):  # pragma: no cover
+    """For :meth:`BlastGame.draw_target_tap`: taps drawn with probabilities ``diff(cdf)``
+    (``cdf`` the unnormalised cumulative weights) until one's nearest item is a target, at
+    most ``max_draws``; -1 if none was. One ``rng.random()`` a draw, as numpy's generator
+    gives it."""
+    last = cdf.shape[0] - 1
+    total = cdf[last]
+    verdict = np.zeros(cdf.shape[0], np.int8)  # 0 not yet looked at, 1 a target, -1 not
+    for _ in range(max_draws):
+        tap = min(np.searchsorted(cdf, rng.random() * total, side="right"), last)
+        if verdict[tap] == 0:
+            item = _nearest_item(pos, tap_xy[tap, 0], tap_xy[tap, 1])
+            verdict[tap] = 1 if targets[item] else -1
+        if verdict[tap] == 1:
+            return tap
+    return -1
+
+
+@_jit
+def respawn(pos, kind, color, hp, aux, remove, colors, jitter, width, reach):  # pragma: no cover
+    """:meth:`BlastGame._respawn` after its random draws, in place: the removed items (mask
+    ``remove``) become bubbles of ``colors`` (in index order), dropped lowest first (a stable
+    sort by height) at their own column plus ``jitter`` (in drop order), clamped to the box,
+    and stacked by :func:`stack_heights`."""
+    slots = np.flatnonzero(remove)
+    k = slots.shape[0]
+    order = slots.copy()
+    for a in range(1, k):  # insertion sort by height, stable: k is a move's few pops
+        s = order[a]
+        y = pos[s, 1]
+        b = a - 1
+        while b >= 0 and pos[order[b], 1] > y:
+            order[b + 1] = order[b]
+            b -= 1
+        order[b + 1] = s
+    xs = np.empty(k, np.float64)
+    for a in range(k):
+        xs[a] = min(max(pos[order[a], 0] + jitter[a], RADIUS), width - RADIUS)
+    stay = np.flatnonzero(~remove)
+    heights = stack_heights(pos[stay, 0], pos[stay, 1], xs, reach, -RADIUS)
+    for a in range(k):
+        pos[order[a], 0] = xs[a]
+        pos[order[a], 1] = heights[a]
+        s = slots[a]
+        color[s] = colors[a]
+        kind[s] = _BUBBLE
+        hp[s] = 0
+        aux[s] = 0
+
+
+@_jit
+def compact_grid(
+    pos, kind, color, hp, width, height, g, channel_of, value_of, wanted_colors, crates, balloons
+):  # pragma: no cover - compiled
+    """:func:`sbi_churn.env.render.compact_grid`'s channels on a ``g x g`` grid, flat
+    ``(12 g^2,)`` float32:
+    items in index order, each marking the cell holding its centre in the channel
+    ``channel_of[kind]`` (-1: its colour's) with ``value_of[kind]`` (a crate: hp / 3), a
+    balloon also in channel 10; in channel 11 the items an open goal wants (bubbles of
+    ``wanted_colors[colour] > 0``, crates if ``crates``, balloons if ``balloons``)."""
+    cells = g * g
+    grid = np.zeros(12 * cells, np.float32)
+    sx, sy = g / width, g / height
+    for k in range(kind.shape[0]):
+        col = int(np.floor(pos[k, 0] * sx))
+        row = int(np.floor((height - pos[k, 1]) * sy))
+        if row < 0 or row >= g or col < 0 or col >= g:
+            continue
+        cell = row * g + col
+        kd = kind[k]
+        channel = channel_of[kd]
+        if channel < 0:
+            channel = color[k]
+        value = hp[k] / 3.0 if kd == _CRATE else value_of[kd]
+        grid[channel * cells + cell] = value
+        if kd == _BALLOON:
+            grid[10 * cells + cell] = 1.0
+        if (
+            (kd == _BUBBLE and wanted_colors[color[k]] > 0)
+            or (kd == _CRATE and crates)
+            or (kd == _BALLOON and balloons)
+        ):
+            grid[11 * cells + cell] = 1.0
+    return grid
+
+
+@_jit
+def pop_group(pos, kind, color, labels, tapped):  # pragma: no cover - compiled
+    """For :meth:`BlastGame._move`, a tap on a bubble: ``(popped, balloons, crates)`` masks
+    ``(n,)``: the tapped bubble's group; the balloons of its colour and the crates within
+    ``TOUCH`` of a member (:func:`sbi_churn.env.effects.touching`'s squared distances)."""
+    n = kind.shape[0]
+    popped = labels == labels[tapped]
+    members = np.flatnonzero(popped)
+    balloons = np.zeros(n, np.bool_)
+    crates = np.zeros(n, np.bool_)
+    for k in range(n):
+        kd = kind[k]
+        if not (kd == _CRATE or (kd == _BALLOON and color[k] == color[tapped])):
+            continue
+        for m in members:
+            dx = pos[k, 0] - pos[m, 0]
+            dy = pos[k, 1] - pos[m, 1]
+            if dx * dx + dy * dy <= _TOUCH2:
+                if kd == _CRATE:
+                    crates[k] = True
+                else:
+                    balloons[k] = True
+                break
+    return popped, balloons, crates

@@ -13,6 +13,7 @@ from functools import lru_cache
 import numpy as np
 
 from . import effects as fx
+from . import kernels
 from .levels import PALETTE
 from .physics import RADIUS
 
@@ -227,6 +228,23 @@ def compact_grid(game) -> np.ndarray:
     """
     G = COMPACT_GRID
     W, H = game.width, game.height
+    if kernels.AVAILABLE:  # the same channels, written item by item (a sixth of the time)
+        demand = game.goal_demand()
+        grid = kernels.compact_grid(
+            game.pos,
+            game.kind,
+            game.color,
+            game.hp,
+            float(W),
+            float(H),
+            G,
+            _COMPACT_CHANNEL,
+            _COMPACT_VALUE,
+            demand.bubbles_by_color,
+            demand.crates,
+            demand.balloons,
+        )
+        return grid.reshape(COMPACT_CHANNELS, G, G)
     grid = np.zeros(COMPACT_CHANNELS * G * G, dtype=np.float32)
     pos, kind = game.pos, game.kind
     col = np.floor(pos[:, 0] * (G / W)).astype(np.int64)

@@ -214,6 +214,15 @@ def test_mcts_decisions_on_the_blast_game_match_their_recorded_fingerprints(vari
     assert _decisions_fingerprint(variant) == GOLDEN_DECISIONS[variant]
 
 
+def test_without_the_compiled_kernels_the_drl_planner_decides_alike(monkeypatch):
+    # The numpy fallback of the game's kernels (rejection draws included) plans the same.
+    pytest.importorskip("pymunk")
+    from sbi_churn.env import kernels
+
+    monkeypatch.setattr(kernels, "AVAILABLE", False)
+    assert _decisions_fingerprint("mcts-drl-myopic") == GOLDEN_DECISIONS["mcts-drl-myopic"]
+
+
 def test_drl_rollout_draws_follow_the_policys_masked_softmax():
     # Rejection sampling from the unmasked softmax must give the masked softmax exactly.
     pytest.importorskip("pymunk")

@@ -90,3 +90,34 @@ def test_respawn_stacks_items_as_the_numpy_code_does(monkeypatch):
         np.testing.assert_array_equal(game.color, compiled[1])
         assert game.rng.bit_generator.state == compiled[2]
         game.restore(state)
+
+
+def test_compact_grid_equals_the_numpy_code(monkeypatch):
+    from sbi_churn.env.render import compact_grid
+
+    kinds = set()
+    for game in _games():
+        compiled = compact_grid(game)
+        with monkeypatch.context() as m:
+            m.setattr(kernels, "AVAILABLE", False)
+            reference = compact_grid(game)
+        assert compiled.dtype == reference.dtype and compiled.shape == reference.shape
+        np.testing.assert_array_equal(compiled, reference)
+        kinds |= set(np.unique(game.kind).tolist())
+    assert {fx.BUBBLE, fx.CRATE, fx.BALLOON} <= kinds  # every channel's rule was exercised
+
+
+def test_a_popped_group_hits_the_crates_and_balloons_the_numpy_code_finds():
+    hits = 0
+    for game in _games():
+        pos, kind, color, labels = game.pos, game.kind, game.color, game.group_labels()
+        for t in np.unique(labels[labels >= 0]):
+            popped, balloons, crates = kernels.pop_group(pos, kind, color, labels, t)
+            near = fx.touching(pos, labels == labels[t])
+            np.testing.assert_array_equal(popped, labels == labels[t])
+            np.testing.assert_array_equal(
+                balloons, near & (kind == fx.BALLOON) & (color == color[t])
+            )
+            np.testing.assert_array_equal(crates, near & (kind == fx.CRATE))
+            hits += int(balloons.sum() + crates.sum())
+    assert hits > 0
