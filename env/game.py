@@ -463,6 +463,8 @@ class BlastGame:
         """The item a tap acts on, and whether the tap missed (snapped to the nearest target)."""
         targets = self.target_mask()
         tx, ty = self._tap_xy[action]
+        if kernels.AVAILABLE:
+            return kernels.resolve_tap(self.pos, targets, tx, ty)
         dx = self.pos[:, 0] - tx
         dy = self.pos[:, 1] - ty
         d2 = dx * dx + dy * dy  # bit for bit the sum of squares over the last axis

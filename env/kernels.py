@@ -33,6 +33,7 @@ __all__ = [
     "group_labels",
     "legal_candidates",
     "pop_group",
+    "resolve_tap",
     "respawn",
     "stack_heights",
 ]
@@ -180,6 +181,23 @@ def _nearest_item(pos, x, y):  # pragma: no cover - compiled
         if d2 < best_d2:
             best, best_d2 = k, d2
     return best
+
+
+@_jit
+def resolve_tap(pos, targets, x, y):  # pragma: no cover - compiled
+    """:meth:`BlastGame.resolve_tap` for the tap point ``(x, y)``: ``(item, missed)``, the
+    nearest item if it is a target, else the nearest target (the first of equals)."""
+    nearest = _nearest_item(pos, x, y)
+    if targets[nearest]:
+        return nearest, False
+    best, best_d2 = 0, np.inf
+    for k in range(pos.shape[0]):
+        dx = pos[k, 0] - x
+        dy = pos[k, 1] - y
+        d2 = dx * dx + dy * dy
+        if targets[k] and d2 < best_d2:
+            best, best_d2 = k, d2
+    return best, True
 
 
 @_jit

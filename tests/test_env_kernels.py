@@ -121,3 +121,14 @@ def test_a_popped_group_hits_the_crates_and_balloons_the_numpy_code_finds():
             np.testing.assert_array_equal(crates, near & (kind == fx.CRATE))
             hits += int(balloons.sum() + crates.sum())
     assert hits > 0
+
+
+def test_every_tap_resolves_to_the_item_the_numpy_code_picks(monkeypatch):
+    misses = 0
+    for game in list(_games())[::6]:
+        compiled = [game.resolve_tap(a) for a in range(1024)]
+        with monkeypatch.context() as m:
+            m.setattr(kernels, "AVAILABLE", False)
+            assert [game.resolve_tap(a) for a in range(1024)] == compiled
+        misses += sum(missed for _, missed in compiled)
+    assert misses > 0  # taps off every target snapped, so that branch was compared too
