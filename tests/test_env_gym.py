@@ -62,8 +62,11 @@ def test_reset_with_a_seed_reproduces_the_episode():
 
 
 def test_the_env_runs_in_an_async_vector_env():
+    # forkserver: forking this test process, where JAX has started threads, can deadlock. A
+    # fresh worker has not imported the package, so the id names the module that registers it.
     envs = gym.vector.AsyncVectorEnv(
-        [lambda: gym.make(ENV_ID, level=1, obs_mode="compact") for _ in range(2)]
+        [lambda: gym.make(f"sbi_churn.env:{ENV_ID}", level=1, obs_mode="compact")] * 2,
+        context="forkserver",
     )
     try:
         obs, infos = envs.reset(seed=[0, 1])
