@@ -41,7 +41,8 @@ __all__ = [
 #: Whether the compiled kernels are in use (numba imported).
 AVAILABLE = numba is not None
 
-_TOUCH2 = (2.2 * RADIUS) ** 2  # effects.TOUCH2, repeated: effects imports this module
+_TOUCH = 2.2 * RADIUS  # effects.TOUCH, repeated: effects imports this module
+_TOUCH2 = _TOUCH * _TOUCH
 _GRID = 32
 _BUBBLE, _BALLOON, _CRATE, _ROCKET = 0, 1, 2, 3  # as in effects
 

@@ -39,6 +39,18 @@ def _legal_targets_numpy(game, monkeypatch):
         return game.legal_targets()
 
 
+def test_the_kernels_use_the_games_constants():
+    from sbi_churn.env.game import GRID
+
+    assert kernels._TOUCH2 == fx.TOUCH2 and kernels._GRID == GRID
+    assert (kernels._BUBBLE, kernels._BALLOON, kernels._CRATE, kernels._ROCKET) == (
+        fx.BUBBLE,
+        fx.BALLOON,
+        fx.CRATE,
+        fx.ROCKET,
+    )
+
+
 def test_group_labels_and_legal_targets_equal_the_numpy_code_on_boards_from_play(monkeypatch):
     boosters = 0
     for game in _games():
