@@ -5,12 +5,17 @@ figure is the mean wall time of ``--decisions`` consecutive decisions of one run
 with subtree reuse, on a late (hard) level. The DRL variants use ``--checkpoint`` or, without
 one, an untrained policy of the same architecture (the same cost per rollout move). The real
 game advances at full fidelity; the planner simulates at the stated planning fidelity.
-Target: DRL-Myopic at most 1 s per decision on one core. Times are CPU seconds of this process
+Target: DRL-Myopic at most 1 s per decision on one core. ``--floor`` also prints what the
+decisions' physics steps and policy-network forwards cost on their own (timed alone on the same
+pile and observation): the part no speed-up of the game's logic removes. ``--compare-numpy``
+runs each variant a second time with the game's numpy code instead of its compiled kernels
+(:mod:`sbi_churn.env.kernels`), in the same process. Times are CPU seconds of this process
 (``time.process_time``: on a shared machine wall time counts other jobs' slices too), wall
 seconds beside them; numpy's BLAS is limited to one thread, as the playtest runner does. Also
 printed: the planner's simulated moves per CPU second (expansions plus rollout moves).
 
-    python benchmarks/bench_mcts.py [--level 140] [--decisions 2] [--iterations 200]
+    python benchmarks/bench_mcts.py [--level 140] [--decisions 2] [--iterations 200] \
+        [--floor] [--compare-numpy]
 """
 
 from __future__ import annotations
@@ -52,6 +57,67 @@ def _count_moves(game) -> list[int]:
     return count
 
 
+def _counted_policy(policy, count: list[int]):
+    """``policy`` counting its calls in ``count[0]`` (one policy-network forward each)."""
+
+    def counted(game, rng):
+        count[0] += 1
+        return policy(game, rng)
+
+    return counted
+
+
+def _count_calls(owner, name: str) -> list[int]:
+    """A one-element counter of calls of ``owner.name`` (an attribute holding a callable)."""
+    count, inner = [0], getattr(owner, name)
+
+    def counted(*args, _inner=inner):
+        count[0] += 1
+        return _inner(*args)
+
+    setattr(owner, name, counted)
+    return count
+
+
+def _best_us(fn, reps: int = 200, repeats: int = 5) -> float:
+    """Best of ``repeats`` mean CPU microseconds of ``fn()`` over ``reps`` calls."""
+    fn()
+    best = np.inf
+    for _ in range(repeats):
+        start = time.process_time()
+        for _ in range(reps):
+            fn()
+        best = min(best, (time.process_time() - start) / reps * 1e6)
+    return best
+
+
+def floor_seconds(sim, steps: int, forwards: int, spec) -> str:
+    """What ``steps`` physics steps and ``forwards`` policy forwards cost alone, timed on the
+    simulator's pile and on its current observation: the part of a decision no game-logic
+    speed-up removes (without a smaller network or fewer physics steps)."""
+    from sbi_churn.env.physics import FIDELITIES
+
+    settings = FIDELITIES[sim.fidelity]
+    sim.pile.space.iterations = settings.iterations
+    step_us = _best_us(lambda: sim.pile.step_only(1, settings.dt))
+    text = (
+        f"physics {steps} steps x {step_us:.0f} us = {steps * step_us / 1e6:.2f} s (purges aside)"
+    )
+    if forwards:
+        from sbi_churn.agents.networks import NumpyPolicyHead
+        from sbi_churn.agents.players import _policy, observe
+
+        policy = _policy(spec.checkpoint, spec.game)
+        head = NumpyPolicyHead(policy.agent)
+        obs = observe(spec, sim, policy.obs_mode)
+        head_us = _best_us(lambda: head(obs["image"], obs["vector"]))
+        text += (
+            f", policy network {forwards} forwards x {head_us:.0f} us = "
+            f"{forwards * head_us / 1e6:.2f} s"
+        )
+    return text
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--level", type=int, default=140)
@@ -60,15 +126,23 @@ def main() -> None:
     parser.add_argument("--checkpoint", default=None)
     parser.add_argument("--fidelities", default="planning,full")
     parser.add_argument("--variants", default="mcts-vanilla,mcts-drl,mcts-myopic,mcts-drl-myopic")
+    parser.add_argument(
+        "--floor",
+        action="store_true",
+        help="also print what the decisions' physics steps and policy forwards cost alone",
+    )
+    parser.add_argument(
+        "--compare-numpy",
+        action="store_true",
+        help="also run each variant with the game's numpy code instead of its compiled kernels",
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
 
     from sbi_churn.agents import players
-    from sbi_churn.agents.mcts import MCTS, VARIANTS
-    from sbi_churn.agents.players import AgentSpec, drl_rollout_policy
+    from sbi_churn.agents.players import AgentSpec
     from sbi_churn.agents.ppo import untrained_checkpoint
     from sbi_churn.agents.vec_env import EnvSpec
-    from sbi_churn.env import BlastGame
 
     if hasattr(players, "one_blas_thread"):  # absent before the speed work (baseline runs)
         players.one_blas_thread()
@@ -82,30 +156,74 @@ def main() -> None:
         f"{level.move_limit} moves), {args.iterations} iterations, {args.decisions} decisions "
         f"each, policy: {'trained' if args.checkpoint else 'untrained'}"
     )
-    for fidelity in args.fidelities.split(","):
-        for name in args.variants.split(","):
-            config = replace(VARIANTS[name], iterations=args.iterations)
-            spec = AgentSpec(name, checkpoint=checkpoint, planning_fidelity=fidelity)
-            rollout = drl_rollout_policy(spec) if config.rollout_policy == "drl" else None
-            game = BlastGame(level, seed=1)
-            sim = BlastGame(level, seed=2, fidelity=fidelity)
-            planner = MCTS(sim, config, rollout, seed=3)
-            moves = _count_moves(sim)
-            cpu, wall = [], []
-            for _ in range(args.decisions):
-                if game.done:
-                    break
-                start, start_wall = time.process_time(), time.perf_counter()
-                action = planner.plan(game)
-                cpu.append(time.process_time() - start)
-                wall.append(time.perf_counter() - start_wall)
-                game.step(action)
-                planner.advance(action, game)
-            print(
-                f"{name:16s} planning={fidelity:8s} {np.mean(cpu):6.2f} s CPU per decision "
-                f"(min {np.min(cpu):.2f}, wall {np.mean(wall):.2f}), "
-                f"{moves[0] / sum(cpu):5.0f} simulated moves/s"
-            )
+    try:
+        from sbi_churn.env import kernels
+    except ImportError:  # before the kernels existed (baseline runs)
+        kernels = None
+    modes = [True, False] if args.compare_numpy and kernels and kernels.AVAILABLE else [True]
+    runs = [
+        (fidelity, name, compiled)
+        for fidelity in args.fidelities.split(",")
+        for name in args.variants.split(",")
+        for compiled in modes
+    ]
+    for fidelity, name, compiled in runs:
+        if kernels is not None:
+            kernels.AVAILABLE = compiled and kernels.numba is not None
+        spec = AgentSpec(name, checkpoint=checkpoint, planning_fidelity=fidelity)
+        cpu, wall, counts, sim = time_decisions(level, spec, args.iterations, args.decisions)
+        code = "" if len(modes) == 1 else (" kernels" if compiled else " numpy  ")
+        print(
+            f"{name:16s} planning={fidelity:8s}{code} {np.mean(cpu):6.2f} s CPU per decision "
+            f"(min {np.min(cpu):.2f}, wall {np.mean(wall):.2f}), "
+            f"{counts['moves'] / sum(cpu):5.0f} simulated moves/s"
+        )
+        if args.floor and compiled:
+            n = len(cpu)
+            floor = floor_seconds(sim, counts["steps"] // n, counts["forwards"] // n, spec)
+            print(f"{'':16s} floor per decision: {floor}")
+    if kernels is not None:
+        kernels.AVAILABLE = kernels.numba is not None
+
+
+def time_decisions(level, spec, iterations: int, decisions: int):
+    """CPU and wall seconds of each of ``decisions`` consecutive decisions of ``spec``'s
+    planner on ``level``, the simulated moves, physics steps and policy forwards they took,
+    and the planner's simulator."""
+    from sbi_churn.agents.mcts import MCTS, VARIANTS
+    from sbi_churn.agents.players import drl_rollout_policy
+    from sbi_churn.env import BlastGame
+
+    config = replace(VARIANTS[spec.name], iterations=iterations)
+    rollout = drl_rollout_policy(spec) if config.rollout_policy == "drl" else None
+    forwards = [0]
+    if rollout is not None:
+        rollout = _counted_policy(rollout, forwards)
+    game = BlastGame(level, seed=1)
+    sim = BlastGame(level, seed=2, fidelity=spec.planning_fidelity)
+    # Warm-up: loads (or compiles) every code path a decision takes before the clock runs.
+    MCTS(sim, replace(config, iterations=5), rollout, seed=0).plan(game)
+    forwards[0] = 0
+    planner = MCTS(sim, config, rollout, seed=3)
+    moves = _count_moves(sim)
+    steps = _count_calls(sim.pile, "_step")
+    settles = _count_calls(sim.pile, "settle")
+    cpu, wall = [], []
+    for _ in range(decisions):
+        if game.done:
+            break
+        start, start_wall = time.process_time(), time.perf_counter()
+        action = planner.plan(game)
+        cpu.append(time.process_time() - start)
+        wall.append(time.perf_counter() - start_wall)
+        game.step(action)
+        planner.advance(action, game)
+    # Each settle's contact purge is a step of a far-apart pile, a quarter of a real one's cost.
+    from sbi_churn.env.physics import PURGE_STEPS
+
+    solver_steps = steps[0] - PURGE_STEPS * settles[0]
+    counts = {"moves": moves[0], "steps": solver_steps, "forwards": forwards[0]}
+    return cpu, wall, counts, sim
 
 
 if __name__ == "__main__":
