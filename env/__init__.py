@@ -10,12 +10,14 @@ An open stand-in for the paper's Angry Birds Dream Blast (Roohi et al. 2021, Sec
 - Levels (:mod:`.levels`): :class:`Level`, :func:`load_level`, :class:`LevelError`; the ladder
   (:mod:`.ladder`): :func:`ladder`, :func:`generate_ladder`, :func:`write_ladder`.
 - Reference policies (:mod:`.policies`).
-- Compiled hot loops (:mod:`.kernels`, numba): touching groups, legal taps, respawn stacking;
-  the numpy code they replace is the reference and the fallback, with the same results.
+- Compiled hot loops (:mod:`.kernels`, numba): touching groups, legal taps, tap resolution,
+  respawns, the compact grid, a planner's tap draws; the numpy code they replace is the
+  reference and the fallback, with the same results.
 
 Additions beyond the agreed interface: ``BlastGame.reset(seed)``, ``legal_targets()`` (legal
 actions and the item each acts on), ``resolve_tap(a)``, ``tap_items()``, ``tap_item(a)``,
-``group_labels()``, ``target_mask()``, ``goals_left``, ``goal_counts``, ``moves_left``,
+``draw_target_tap(cdf, rng, max_draws)`` (a planner's rejection draw), ``group_labels()``,
+``target_mask()``, ``goals_left``, ``goal_counts``, ``moves_left``,
 ``restore(..., reseed=)`` as an alias of ``seed``, and a writable ``fidelity`` attribute (a
 planner may switch one game object between fidelities; snapshots are fidelity-free and carry
 the labels and masks already computed, ``GameSnapshot.derived``). ``BlastPuzzleEnv`` also takes
