@@ -329,14 +329,11 @@ class BlastGame:
         total = cdf[-1]
         # A peaked policy redraws the same few taps: each tap's verdict is looked up once.
         verdict: dict[int, bool] = {}
-        x, y = self.pos[:, 0], self.pos[:, 1]
         for _ in range(max_draws):
             tap = min(int(cdf.searchsorted(rng.random() * total, side="right")), last)
             valid = verdict.get(tap)
             if valid is None:
-                tx, ty = self._tap_xy[tap]
-                dx, dy = x - tx, y - ty
-                valid = verdict[tap] = bool(targets[(dx * dx + dy * dy).argmin()])
+                valid = verdict[tap] = bool(targets[self._tap_d2(tap).argmin()])
             if valid:
                 return tap
         return -1
@@ -465,13 +462,19 @@ class BlastGame:
         tx, ty = self._tap_xy[action]
         if kernels.AVAILABLE:
             return kernels.resolve_tap(self.pos, targets, tx, ty)
-        dx = self.pos[:, 0] - tx
-        dy = self.pos[:, 1] - ty
-        d2 = dx * dx + dy * dy  # bit for bit the sum of squares over the last axis
+        d2 = self._tap_d2(action)
         nearest = int(d2.argmin())
         if targets[nearest]:
             return nearest, False
         return int(np.where(targets, d2, np.inf).argmin()), True
+
+    def _tap_d2(self, action: int) -> np.ndarray:
+        """Squared distance ``(n,)`` of every item to tap ``action``'s point (bit for bit the
+        sum of squares over the last axis; the kernels compute the same)."""
+        tx, ty = self._tap_xy[action]
+        dx = self.pos[:, 0] - tx
+        dy = self.pos[:, 1] - ty
+        return dx * dx + dy * dy
 
     # ----------------------------------------------------------------- a move
     def step(self, action: int) -> tuple[float, bool, dict]:

@@ -188,17 +188,19 @@ def _nearest_item(pos, x, y):  # pragma: no cover - compiled
 def resolve_tap(pos, targets, x, y):  # pragma: no cover - compiled
     """:meth:`BlastGame.resolve_tap` for the tap point ``(x, y)``: ``(item, missed)``, the
     nearest item if it is a target, else the nearest target (the first of equals)."""
-    nearest = _nearest_item(pos, x, y)
-    if targets[nearest]:
-        return nearest, False
-    best, best_d2 = 0, np.inf
+    nearest, nearest_d2 = 0, np.inf
+    target, target_d2 = 0, np.inf  # item 0 if there is no target, as numpy's argmin of infs
     for k in range(pos.shape[0]):
         dx = pos[k, 0] - x
         dy = pos[k, 1] - y
         d2 = dx * dx + dy * dy
-        if targets[k] and d2 < best_d2:
-            best, best_d2 = k, d2
-    return best, True
+        if d2 < nearest_d2:
+            nearest, nearest_d2 = k, d2
+        if targets[k] and d2 < target_d2:
+            target, target_d2 = k, d2
+    if targets[nearest]:
+        return nearest, False
+    return target, True
 
 
 @_jit
