@@ -39,43 +39,21 @@ def level_for(index: int):
         return replace(level_draft(LADDER_SEED, index), move_limit=30)
 
 
-def _count_moves(game) -> list[int]:
-    """A one-element counter of ``game.step`` and ``game.step_outcome`` calls (wraps the
-    bound methods; ``step_outcome``, a rollout's last move without the settle, is absent
-    before 2026-12-13)."""
+def _count_calls(owner, *names: str) -> list[int]:
+    """A one-element counter of calls of the callables ``owner.<name>``, one count for all of
+    them (each is wrapped in place; a name ``owner`` lacks is skipped: ``step_outcome``, a
+    rollout's last move without the settle, is absent before 2026-12-13)."""
     count = [0]
-    for name in ("step", "step_outcome"):
-        method = getattr(game, name, None)
-        if method is None:
+    for name in names:
+        inner = getattr(owner, name, None)
+        if inner is None:
             continue
 
-        def counted(action, _method=method):
+        def counted(*args, _inner=inner):
             count[0] += 1
-            return _method(action)
+            return _inner(*args)
 
-        setattr(game, name, counted)
-    return count
-
-
-def _counted_policy(policy, count: list[int]):
-    """``policy`` counting its calls in ``count[0]`` (one policy-network forward each)."""
-
-    def counted(game, rng):
-        count[0] += 1
-        return policy(game, rng)
-
-    return counted
-
-
-def _count_calls(owner, name: str) -> list[int]:
-    """A one-element counter of calls of ``owner.name`` (an attribute holding a callable)."""
-    count, inner = [0], getattr(owner, name)
-
-    def counted(*args, _inner=inner):
-        count[0] += 1
-        return _inner(*args)
-
-    setattr(owner, name, counted)
+        setattr(owner, name, counted)
     return count
 
 
@@ -97,8 +75,7 @@ def floor_seconds(sim, steps: int, forwards: int, spec) -> str:
     speed-up removes (without a smaller network or fewer physics steps)."""
     from sbi_churn.env.physics import FIDELITIES
 
-    settings = FIDELITIES[sim.fidelity]
-    sim.pile.space.iterations = settings.iterations
+    settings = FIDELITIES[sim.fidelity]  # the pile's solver iterations are its last settle's
     step_us = _best_us(lambda: sim.pile.step_only(1, settings.dt))
     text = (
         f"physics {steps} steps x {step_us:.0f} us = {steps * step_us / 1e6:.2f} s (purges aside)"
@@ -160,7 +137,7 @@ def main() -> None:
         from sbi_churn.env import kernels
     except ImportError:  # before the kernels existed (baseline runs)
         kernels = None
-    modes = [True, False] if args.compare_numpy and kernels and kernels.AVAILABLE else [True]
+    modes = [True, False] if args.compare_numpy and kernels and kernels.AVAILABLE else [None]
     runs = [
         (fidelity, name, compiled)
         for fidelity in args.fidelities.split(",")
@@ -168,8 +145,8 @@ def main() -> None:
         for compiled in modes
     ]
     for fidelity, name, compiled in runs:
-        if kernels is not None:
-            kernels.AVAILABLE = compiled and kernels.numba is not None
+        if compiled is not None:  # None: the game as installed
+            kernels.AVAILABLE = compiled
         spec = AgentSpec(name, checkpoint=checkpoint, planning_fidelity=fidelity)
         cpu, wall, counts, sim = time_decisions(level, spec, args.iterations, args.decisions)
         code = "" if len(modes) == 1 else (" kernels" if compiled else " numpy  ")
@@ -178,12 +155,12 @@ def main() -> None:
             f"(min {np.min(cpu):.2f}, wall {np.mean(wall):.2f}), "
             f"{counts['moves'] / sum(cpu):5.0f} simulated moves/s"
         )
-        if args.floor and compiled:
+        if args.floor and compiled is not False:
             n = len(cpu)
             floor = floor_seconds(sim, counts["steps"] // n, counts["forwards"] // n, spec)
             print(f"{'':16s} floor per decision: {floor}")
-    if kernels is not None:
-        kernels.AVAILABLE = kernels.numba is not None
+    if modes[0] is not None:
+        kernels.AVAILABLE = True
 
 
 def time_decisions(level, spec, iterations: int, decisions: int):
@@ -196,16 +173,14 @@ def time_decisions(level, spec, iterations: int, decisions: int):
 
     config = replace(VARIANTS[spec.name], iterations=iterations)
     rollout = drl_rollout_policy(spec) if config.rollout_policy == "drl" else None
-    forwards = [0]
-    if rollout is not None:
-        rollout = _counted_policy(rollout, forwards)
     game = BlastGame(level, seed=1)
     sim = BlastGame(level, seed=2, fidelity=spec.planning_fidelity)
     # Warm-up: loads (or compiles) every code path a decision takes before the clock runs.
     MCTS(sim, replace(config, iterations=5), rollout, seed=0).plan(game)
-    forwards[0] = 0
     planner = MCTS(sim, config, rollout, seed=3)
-    moves = _count_moves(sim)
+    # A DRL rollout move is one policy-network forward.
+    forwards = _count_calls(planner, "rollout_policy") if rollout is not None else [0]
+    moves = _count_calls(sim, "step", "step_outcome")
     steps = _count_calls(sim.pile, "_step")
     settles = _count_calls(sim.pile, "settle")
     cpu, wall = [], []
