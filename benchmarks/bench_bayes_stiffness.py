@@ -71,6 +71,12 @@ def main() -> None:
     args = parser.parse_args()
     if args.quick:
         args.levels, args.warmup, args.samples, args.points = 20, 60, 20, 2
+    if not 1 <= args.points <= args.samples:
+        parser.error(
+            f"--points must be between 1 and --samples ({args.samples}); got {args.points}"
+        )
+    if args.directions < 1:
+        parser.error(f"--directions must be at least 1; got {args.directions}")
 
     features, human, _ = simulate_dataset(args.levels, 3, seed=args.data_seed)
     model = BayesianPopulationPredictor(
