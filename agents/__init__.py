@@ -11,4 +11,6 @@ Modules, one job each (torch is imported only by the PPO modules):
   ``sbi-churn playtest``.
 - :mod:`.table2`: the paper's Table 2, ``sbi-churn table2``.
 - :mod:`.toy_game`: a tiny grid game with the game's protocol, for tests.
+- :mod:`.human_like` and :mod:`.skill_curves`: the virtual-human benchmark's players, and the
+  skill curves (pass probability against skill, per level) their play gives the cohort.
 """

@@ -2,12 +2,12 @@
 
 The MCTS variants with random rollouts, the reference policies and the runner need no torch;
 PPO and the DRL rollouts do. Without torch, ``import sbi_churn.agents.ppo`` (or any module that
-needs it) fails with one line, :class:`~sbi_churn.errors.MissingExtraError`, saying
+needs it) fails with one line, :class:`~sbi_churn.tables.errors.MissingExtraError`, saying
 ``pip install 'sbi-churn[agents]'``, instead of a bare ``No module named 'torch'``.
 """
 
 from __future__ import annotations
 
-from sbi_churn.errors import require
+from sbi_churn.tables.errors import require
 
 torch = require("torch", "agents", "PPO and the DRL MCTS variants (sbi_churn.agents)")

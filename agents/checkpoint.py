@@ -26,7 +26,7 @@ from . import _extras  # noqa: F401  (first: without torch, one error naming the
 # isort: split
 import torch
 
-from sbi_churn.errors import SbiChurnError
+from sbi_churn.tables.errors import SbiChurnError
 
 from .networks import ActorCritic, masked_logits
 

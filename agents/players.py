@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from sbi_churn.errors import SbiChurnError
+from sbi_churn.tables.errors import SbiChurnError
 
 from .mcts import MCTS, VARIANTS
 
@@ -151,7 +151,7 @@ def observe(spec: AgentSpec, game: Any, obs_mode: str) -> dict:
 
 @lru_cache(maxsize=4)
 def _policy(folder: str, game: str = "blast"):
-    from sbi_churn.errors import require
+    from sbi_churn.tables.errors import require
 
     require("torch", "agents", "The PPO policy")  # names the extra, not just the module
     from .checkpoint import CheckpointError, PPOPolicy

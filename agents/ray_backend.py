@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from sbi_churn.errors import require
+from sbi_churn.tables.errors import require
 
 from .players import AgentSpec
 from .runner import Chunk, play_chunk

@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from sbi_churn.errors import SbiChurnError
-from sbi_churn.io import write_table
 from sbi_churn.tables import RUNS, validate_runs
+from sbi_churn.tables.errors import SbiChurnError
+from sbi_churn.tables.io import write_table
 
 from .players import AgentSpec, check_levels, play_run
 
@@ -91,7 +91,7 @@ class RunStore:
     def _frames(self) -> list[pd.DataFrame]:
         frames = []
         if self.out.is_file():
-            from sbi_churn.io import read_runs
+            from sbi_churn.tables.io import read_runs
 
             frames.append(read_runs(self.out))
         if self.parts.is_dir():

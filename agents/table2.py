@@ -16,9 +16,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from sbi_churn.io import write_table
-from sbi_churn.reproduction import HARDEST_FILE
+from sbi_churn.studies.reproduction import HARDEST_FILE
 from sbi_churn.tables import add_run_metrics
+from sbi_churn.tables.io import write_table
 
 from .players import AgentSpec
 from .runner import playtest

@@ -128,7 +128,7 @@ def _load() -> str:
 
 def _worst(mcmc) -> dict:
     """Rank-normalised max R-hat, min bulk and tail ESS over the scalar global parameters."""
-    from sbi_churn import arviz_compat as azc
+    from sbi_churn.inference import arviz_compat as azc
 
     grouped = mcmc.get_samples(group_by_chain=True)
     obj = azc.from_draws({k: np.asarray(grouped[k]) for k in GLOBAL_SITES})

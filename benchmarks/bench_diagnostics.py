@@ -19,8 +19,8 @@ import warnings
 
 import numpy as np
 
-from sbi_churn import arviz_compat as azc
-from sbi_churn.diagnostics import diagnose
+from sbi_churn.inference import arviz_compat as azc
+from sbi_churn.inference.diagnostics import diagnose
 
 N_CHAINS, N_DRAWS, N_LEVELS, N_OBS, N_FEATURES = 4, 1000, 168, 134, 3
 SCALARS = (

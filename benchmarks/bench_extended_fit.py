@@ -3,7 +3,7 @@
 The README's main job (``sbi-churn forecast --agent ppo --feature-set F3``) fits
 :class:`sbi_churn.predictors.extended.ExtendedPredictor` on the bundled benchmark's levels
 1-134 and scores levels 135-168 against their held-back telemetry. This script builds the same
-inputs as :mod:`sbi_churn.cli.forecast` and :func:`sbi_churn.forecast.forecast_new_levels`
+inputs as :mod:`sbi_churn.cli.forecast` and :func:`sbi_churn.studies.forecast.forecast_new_levels`
 (F3 features of the bundled ``runs_ppo.parquet``, ``human.csv`` cut after level 134) and times,
 in one process and one after the other:
 
@@ -40,11 +40,11 @@ from pathlib import Path
 
 import numpy as np
 
-from sbi_churn.benchmark import BUNDLED_DIR
 from sbi_churn.features import compute_features
-from sbi_churn.io import read_human, read_runs
 from sbi_churn.predictors.base import check_fit_inputs
 from sbi_churn.predictors.extended import ExtendedPredictor
+from sbi_churn.tables.io import read_human, read_runs
+from sbi_churn.virtual_humans import BUNDLED_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULT = ROOT / "benchmarks" / "results" / "bench_extended_fit.txt"

@@ -27,8 +27,8 @@ import argparse
 import numpy as np
 import pandas as pd
 
-from sbi_churn.benchmark import BUNDLED_DIR
-from sbi_churn.io import read_runs
+from sbi_churn.tables.io import read_runs
+from sbi_churn.virtual_humans import BUNDLED_DIR
 
 AGENTS = ("ppo", "greedy")
 

@@ -68,10 +68,10 @@ from numpyro.diagnostics import effective_sample_size
 from numpyro.infer import MCMC, NUTS, Predictive, init_to_median
 from scipy import stats
 
-from sbi_churn.errors import SbiChurnError
 from sbi_churn.population.bayes_model import GLOBAL_SITES, SCALE_PRECISION, population_model
 from sbi_churn.population.typegrid import TypeGrid
 from sbi_churn.predictors.bayesian import BayesianPopulationPredictor, check_scale_precision
+from sbi_churn.tables.errors import SbiChurnError
 
 RESULTS = Path(__file__).parent / "results"
 SETTINGS = (

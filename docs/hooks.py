@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from sbi_churn.tables import SCHEMAS
+from sbi_churn.tables.schema import SCHEMAS
 
 PLACEHOLDER = "<!-- generated:schemas -->"
 BENCHMARK_STATUS = "<!-- generated:benchmark-status -->"
@@ -66,7 +66,7 @@ def benchmark_status(folder: Path = BENCHMARK_DIR) -> str:
 
 def benchmark_regenerate() -> str:
     """The data card's regeneration commands as a code block."""
-    from sbi_churn.benchmark.card import REGENERATE
+    from sbi_churn.virtual_humans.card import REGENERATE
 
     return "```bash\n" + REGENERATE.rstrip("\n") + "\n```"
 

@@ -2,13 +2,13 @@
 
 ``pip install sbi-churn`` gives the statistics core only; the game needs the ``game`` extra.
 Without it, ``import sbi_churn.env`` (or any module under it) fails with one line,
-:class:`~sbi_churn.errors.MissingExtraError`, saying ``pip install 'sbi-churn[game]'``,
+:class:`~sbi_churn.tables.errors.MissingExtraError`, saying ``pip install 'sbi-churn[game]'``,
 instead of a bare ``No module named 'pymunk'``.
 """
 
 from __future__ import annotations
 
-from sbi_churn.errors import require
+from sbi_churn.tables.errors import require
 
 PURPOSE = "The blast puzzle game (sbi_churn.env)"
 pymunk = require("pymunk", "game", PURPOSE)

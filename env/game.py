@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sbi_churn.errors import SbiChurnError
+from sbi_churn.tables.errors import SbiChurnError
 
 from . import effects as fx
 from . import kernels

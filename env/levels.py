@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sbi_churn.errors import SbiChurnError
+from sbi_churn.tables.errors import SbiChurnError
 
 __all__ = [
     "GOAL_TYPES",

@@ -1,7 +1,7 @@
 """Diagnose a posterior in plain words and draw the diagnostic plots.
 
 Fits the Bayesian population model on simulated tables, exports it to ArviZ, runs
-:func:`sbi_churn.diagnostics.diagnose` (R-hat, bulk and tail ESS, divergences, E-BFMI,
+:func:`sbi_churn.inference.diagnostics.diagnose` (R-hat, bulk and tail ESS, divergences, E-BFMI,
 PSIS-LOO with Pareto-k) and writes three plots: trace and rank plots of the population
 parameters, posterior predictive bands over the levels with the telemetry on top, and the
 retention curve with its band. A short fit will (rightly) fail some checks: the warnings say
@@ -17,12 +17,12 @@ from pathlib import Path
 
 from _settings import predictor, sampler_arguments
 
-from sbi_churn.diagnostics import diagnose
 from sbi_churn.features import compute_features
-from sbi_churn.model_store import predictor_to_arviz
+from sbi_churn.inference.diagnostics import diagnose
+from sbi_churn.inference.model_store import predictor_to_arviz
 from sbi_churn.plots.diagnostics import plot_ppc_levels, plot_retention, plot_trace_rank
 from sbi_churn.population.bayes_model import POPULATION_SITES
-from sbi_churn.synthetic import AgentSpec, simulate_study
+from sbi_churn.worlds.synthetic import AgentSpec, simulate_study
 
 
 def main() -> None:

@@ -1,9 +1,9 @@
 """Fit the Bayesian population model from a script and print the ArviZ summary.
 
-The tables are simulated (:mod:`sbi_churn.synthetic`): a ladder of levels, PPO runs on each
+The tables are simulated (:mod:`sbi_churn.worlds.synthetic`): a ladder of levels, PPO runs on each
 and human telemetry on all of them from the paper's player-population simulation. The script
 computes F3 features, fits the model with NUTS, and prints the posterior summary of the
-population parameters through :func:`sbi_churn.arviz_compat.summary`, which gives the same
+population parameters through :func:`sbi_churn.inference.arviz_compat.summary`, which gives the same
 table on ArviZ 0.x (``InferenceData``) and 1.x (``DataTree``).
 
     python examples/fit_posterior.py                   # a real fit (minutes)
@@ -14,11 +14,11 @@ from __future__ import annotations
 
 from _settings import predictor, sampler_arguments
 
-from sbi_churn import arviz_compat as azc
 from sbi_churn.features import compute_features
-from sbi_churn.model_store import predictor_to_arviz
+from sbi_churn.inference import arviz_compat as azc
+from sbi_churn.inference.model_store import predictor_to_arviz
 from sbi_churn.population.bayes_model import GLOBAL_SITES
-from sbi_churn.synthetic import AgentSpec, simulate_study
+from sbi_churn.worlds.synthetic import AgentSpec, simulate_study
 
 
 def main() -> None:

@@ -16,7 +16,7 @@ import numpy as np
 from sbi_churn.env import BlastPuzzleEnv
 from sbi_churn.env.game import GRID
 
-from sbi_churn.errors import require
+from sbi_churn.tables.errors import require
 
 SIZE = 600
 HUD = 70

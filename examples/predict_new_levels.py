@@ -4,7 +4,7 @@ A studio has released levels 1..R with telemetry and designed levels R+1..R+N th
 played; AI players have played all of them. Fit on the released sequence, then predict the
 sequence with the new levels appended: released levels keep their fitted difficulty, new ones
 draw their difficulty residual from its prior, so their intervals are wider by what the
-features cannot explain. The tables are simulated (:mod:`sbi_churn.synthetic`), so the script
+features cannot explain. The tables are simulated (:mod:`sbi_churn.worlds.synthetic`), so the script
 also prints the new levels' simulated telemetry, which the fit never saw.
 
     python examples/predict_new_levels.py --released 30 --new 6
@@ -16,7 +16,7 @@ from __future__ import annotations
 from _settings import predictor, sampler_arguments
 
 from sbi_churn.features import compute_features
-from sbi_churn.synthetic import AgentSpec, simulate_study
+from sbi_churn.worlds.synthetic import AgentSpec, simulate_study
 
 
 def main() -> None:

@@ -13,7 +13,7 @@ import numpy as np
 from sbi_churn.env import BlastPuzzleEnv
 from sbi_churn.env.policies import POLICIES
 
-from sbi_churn.errors import require
+from sbi_churn.tables.errors import require
 
 
 def main() -> None:

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
 
-from .errors import MissingExtraError, NotFittedError, SbiChurnError, TableError
-from .io import read_features, read_human, read_runs, read_table, write_table
 from .tables import validate_features, validate_human, validate_runs
+from .tables.errors import MissingExtraError, NotFittedError, SbiChurnError, TableError
+from .tables.io import read_features, read_human, read_runs, read_table, write_table
 
 try:
     __version__ = version("sbi-churn")

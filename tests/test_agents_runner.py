@@ -13,9 +13,9 @@ import pytest
 from sbi_churn.agents.players import AgentError, AgentSpec, play_run
 from sbi_churn.agents.runner import RunStore, parse_levels, playtest, run_seed
 
-from sbi_churn.errors import SbiChurnError
-from sbi_churn.io import read_runs
 from sbi_churn.tables import validate_runs
+from sbi_churn.tables.errors import SbiChurnError
+from sbi_churn.tables.io import read_runs
 
 TOY_RANDOM = AgentSpec("random", game="toy")
 TOY_MCTS = AgentSpec("mcts-myopic", game="toy", mcts={"iterations": 8})

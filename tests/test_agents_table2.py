@@ -10,8 +10,8 @@ from sbi_churn.agents.players import AgentSpec
 from sbi_churn.agents.runner import playtest
 from sbi_churn.agents.table2 import hardest_levels, run_table2, summarise, to_markdown
 
-from sbi_churn.io import read_runs
-from sbi_churn.reproduction import HARDEST_FILE
+from sbi_churn.studies.reproduction import HARDEST_FILE
+from sbi_churn.tables.io import read_runs
 
 
 def test_hardest_levels_are_the_lowest_pass_rates():

@@ -1,4 +1,4 @@
-"""`sbi_churn.arviz_compat` gives the same groups, files and numbers on ArviZ 0.x and 1.x."""
+"""`sbi_churn.inference.arviz_compat`: the same groups, files and numbers on ArviZ 0.x and 1.x."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pytest
 import xarray as xr
 from numpyro.infer import MCMC, NUTS, Predictive
 
-from sbi_churn import arviz_compat as azc
+from sbi_churn.inference import arviz_compat as azc
 
 N_LEVELS = 8
 LEVELS = np.arange(1, N_LEVELS + 1)

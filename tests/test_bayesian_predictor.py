@@ -11,7 +11,6 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from sbi_churn.errors import NotFittedError, SbiChurnError, TableError
 from sbi_churn.population.bayes_model import (
     GLOBAL_SITES,
     POPULATION_SITES,
@@ -21,6 +20,7 @@ from sbi_churn.population.bayes_model import (
 )
 from sbi_churn.population.typegrid import TypeGrid, level_rates
 from sbi_churn.predictors.bayesian import BayesianPopulationPredictor
+from sbi_churn.tables.errors import NotFittedError, SbiChurnError, TableError
 
 GRID = TypeGrid(n_skill=6, max_failures=12)
 N_LEVELS, HELD_OUT = 30, (5, 12, 19, 26, 30)
@@ -236,7 +236,7 @@ def test_bad_interval_is_refused(fitted):
 
 
 def test_position_trend_adds_the_standardised_slot_as_the_last_covariate(tmp_path):
-    from sbi_churn.model_store import load_model, save_model
+    from sbi_churn.inference.model_store import load_model, save_model
 
     features, human, _ = simulate_dataset(12, 2, seed=3, grid=TypeGrid(4, 6))
     model = _small_model(
@@ -295,7 +295,7 @@ def _pilot_fit_stored_and_loaded(tmp_path, **option):
     truth)``; the loaded model must predict exactly as the fitted one."""
     import json
 
-    from sbi_churn.model_store import load_model, save_model
+    from sbi_churn.inference.model_store import load_model, save_model
 
     features, human, truth = simulate_dataset(
         N_LEVELS, 2, seed=5, grid=TypeGrid(4, 6), truth={"pass_precision": 3000.0}

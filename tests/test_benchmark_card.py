@@ -9,9 +9,9 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from sbi_churn.benchmark.cohort import SkillCurves
 from sbi_churn.cli import main
 from sbi_churn.cli.benchmark import _read_curves, _write_curves
+from sbi_churn.virtual_humans.cohort import SkillCurves
 
 
 def test_cohort_and_card_from_committed_style_curves(tmp_path):
@@ -47,7 +47,7 @@ def test_cohort_without_curves_is_a_clear_error(tmp_path):
 
 def test_curves_refuse_to_resume_with_other_settings(tmp_path):
     from sbi_churn.cli.benchmark import _check_resume_settings
-    from sbi_churn.errors import SbiChurnError
+    from sbi_churn.tables.errors import SbiChurnError
 
     path = tmp_path / "skill_curves_settings.json"
     _check_resume_settings(path, {"episodes": 20, "skills": (0.0, 1.0)})
@@ -59,7 +59,7 @@ def test_curves_refuse_to_resume_with_other_settings(tmp_path):
 def test_card_runs_columns_show_the_median_budget_its_multiple_of_the_limit_and_search(
     tmp_path,
 ):
-    from sbi_churn.benchmark.card import _runs_section
+    from sbi_churn.virtual_humans.card import _runs_section
 
     runs = pd.DataFrame(
         {
@@ -80,7 +80,7 @@ def test_card_runs_columns_show_the_median_budget_its_multiple_of_the_limit_and_
 
 
 def test_card_regenerate_block_keeps_each_continued_command_on_its_own_lines():
-    from sbi_churn.benchmark.card import REGENERATE
+    from sbi_churn.virtual_humans.card import REGENERATE
 
     lines = REGENERATE.splitlines()
     continued = [i for i, line in enumerate(lines) if line.endswith("\\")]
@@ -93,7 +93,7 @@ def test_card_regenerate_block_keeps_each_continued_command_on_its_own_lines():
 
 
 def test_card_lists_the_bundled_feature_tables_with_their_columns(tmp_path):
-    from sbi_churn.benchmark.card import _features_section
+    from sbi_churn.virtual_humans.card import _features_section
 
     assert _features_section(tmp_path) == []  # no features/ folder: no section
     (tmp_path / "features").mkdir()
@@ -110,7 +110,7 @@ def test_bundled_features_are_the_features_of_the_bundled_runs():
     from importlib.resources import files
 
     from sbi_churn.features import compute_features
-    from sbi_churn.io import read_features, read_runs
+    from sbi_churn.tables.io import read_features, read_runs
 
     folder = files("sbi_churn") / "data" / "benchmark"
     runs = pd.concat(

@@ -8,18 +8,17 @@ import pytest
 
 pytest.importorskip("pymunk")
 
-from sbi_churn.env import BlastGame, load_level
-
-from sbi_churn.benchmark.human_like import (
+from sbi_churn.agents.human_like import (
     FEATURE_NAMES,
     HumanLikePlayer,
     visible_move_features,
 )
-from sbi_churn.benchmark.skill_curves import (
+from sbi_churn.agents.skill_curves import (
     CurveSettings,
     curves_from_plays,
     estimate_skill_curves,
 )
+from sbi_churn.env import BlastGame, load_level
 
 
 def _level(move_limit: int = 6, red: int = 12) -> object:

@@ -16,9 +16,8 @@ import pytest
 
 pytest.importorskip("pymunk")
 
+from sbi_churn.agents.human_like import HumanLikePlayer, HumanLikeSettings
 from sbi_churn.env import BlastGame, ladder
-
-from sbi_churn.benchmark.human_like import HumanLikePlayer, HumanLikeSettings
 
 BENCHMARK = Path(__file__).resolve().parents[1] / "sbi_churn" / "data" / "benchmark"
 

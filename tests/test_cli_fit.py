@@ -9,8 +9,8 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from sbi_churn import arviz_compat as azc
 from sbi_churn.cli import main
+from sbi_churn.inference import arviz_compat as azc
 
 pytestmark = pytest.mark.skipif(
     importlib.util.find_spec("sbi_churn.predictors.bayesian") is None,
@@ -22,8 +22,8 @@ N_LEVELS, N_TELEMETRY = 10, 8
 
 @pytest.fixture(scope="module")
 def fitted(tmp_path_factory):
-    from sbi_churn.io import write_table
     from sbi_churn.population.bayes_model import simulate_dataset
+    from sbi_churn.tables.io import write_table
 
     root = tmp_path_factory.mktemp("cli_fit")
     features, human, _ = simulate_dataset(N_LEVELS, 2, seed=3)
@@ -86,7 +86,7 @@ def test_fit_warns_in_plain_words_when_diagnostics_are_off(fitted):
 
 def test_predict_reuses_the_fit_and_predicts_appended_levels(fitted):
     root, features, _ = fitted
-    from sbi_churn.io import write_table
+    from sbi_churn.tables.io import write_table
 
     extra = features.iloc[[2, 5]].assign(level=[N_LEVELS + 1, N_LEVELS + 2])
     write_table(pd.concat([features, extra]), root / "longer.csv")

@@ -6,8 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sbi_churn.benchmark.cohort import CohortConfig, SkillCurves, simulate_cohort
-from sbi_churn.errors import SbiChurnError
+from sbi_churn.tables.errors import SbiChurnError
+from sbi_churn.virtual_humans.cohort import CohortConfig, SkillCurves, simulate_cohort
 
 
 def _curves(n_levels: int = 12, hard: tuple[int, ...] = (6, 11)) -> SkillCurves:

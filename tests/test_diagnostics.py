@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sbi_churn import arviz_compat as azc
-from sbi_churn.diagnostics import THRESHOLDS, diagnose
+from sbi_churn.inference import arviz_compat as azc
+from sbi_churn.inference.diagnostics import THRESHOLDS, diagnose
 
 N_CHAINS, N_DRAWS, N_LEVELS = 4, 1000, 6
 LEVELS = np.arange(1, N_LEVELS + 1)

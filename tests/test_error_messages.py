@@ -18,7 +18,7 @@ from click.testing import CliRunner
 
 from sbi_churn import read_features, read_human, read_runs
 from sbi_churn.cli import main
-from sbi_churn.errors import MissingExtraError, NotFittedError, TableError, require
+from sbi_churn.tables.errors import MissingExtraError, NotFittedError, TableError, require
 
 DATA = Path(__file__).resolve().parents[1] / "examples" / "data"
 
@@ -184,7 +184,7 @@ def test_python_code_without_an_extra_ends_in_one_line_naming_it(code, extra, tm
     )
     assert result.returncode == 1
     last = result.stderr.strip().splitlines()[-1]
-    assert last.startswith("sbi_churn.errors.MissingExtraError: "), result.stderr[-2000:]
+    assert last.startswith("sbi_churn.tables.errors.MissingExtraError: "), result.stderr[-2000:]
     assert f"pip install 'sbi-churn[{extra}]'" in last
 
 

@@ -7,18 +7,18 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from sbi_churn.evaluation import (
+from sbi_churn.features import compute_feature_tables
+from sbi_churn.predictors.base import RatePredictor
+from sbi_churn.predictors.baseline import BaselinePredictor
+from sbi_churn.predictors.extended import ExtendedPredictor
+from sbi_churn.studies.evaluation import (
     crps_from_draws,
     evaluate,
     future_split,
     kfold_splits,
     table1_markdown,
 )
-from sbi_churn.features import compute_feature_tables
-from sbi_churn.predictors.base import RatePredictor
-from sbi_churn.predictors.baseline import BaselinePredictor
-from sbi_churn.predictors.extended import ExtendedPredictor
-from sbi_churn.synthetic import AgentSpec, simulate_study
+from sbi_churn.worlds.synthetic import AgentSpec, simulate_study
 
 AGENTS = {
     "ppo": AgentSpec(skill=0.5, runs=60, budget_factor=4.0),
@@ -195,7 +195,7 @@ def test_cli_features_and_evaluate_write_tables_plots_and_reports(study, tmp_pat
     from click.testing import CliRunner
 
     from sbi_churn.cli import main
-    from sbi_churn.io import write_table
+    from sbi_churn.tables.io import write_table
 
     s, _ = study
     write_table(s.runs, tmp_path / "runs.csv")
@@ -230,7 +230,7 @@ def test_cli_evaluate_names_a_human_level_without_runs(study, tmp_path):
     from click.testing import CliRunner
 
     from sbi_churn.cli import main
-    from sbi_churn.io import write_table
+    from sbi_churn.tables.io import write_table
 
     s, _ = study
     write_table(s.runs[s.runs["level"] != 5], tmp_path / "runs.csv")

@@ -13,7 +13,7 @@ from sbi_churn.population.paper_simulation import (
     simulate_population,
 )
 from sbi_churn.predictors.extended import ExtendedPredictor
-from sbi_churn.synthetic import simulate_difficulty
+from sbi_churn.worlds.synthetic import simulate_difficulty
 
 TRUTH = PopulationParams()
 

@@ -7,14 +7,14 @@ import pandas as pd
 import pytest
 
 from sbi_churn import TableError
-from sbi_churn.correlation import best_run_correlation
 from sbi_churn.features import (
     FEATURE_SETS,
     best_run_column,
     compute_feature_tables,
     compute_features,
 )
-from sbi_churn.synthetic import simulate_study
+from sbi_churn.features.correlation import best_run_correlation
+from sbi_churn.worlds.synthetic import simulate_study
 
 
 def make_runs(spec: dict[int, list[tuple]], agent: str = "ppo") -> pd.DataFrame:

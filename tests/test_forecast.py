@@ -11,11 +11,11 @@ import pytest
 from click.testing import CliRunner
 
 from sbi_churn.cli import main
-from sbi_churn.errors import SbiChurnError
-from sbi_churn.forecast import forecast_new_levels
-from sbi_churn.io import write_table
 from sbi_churn.population.bayes_model import simulate_dataset
-from sbi_churn.synthetic import simulate_study
+from sbi_churn.studies.forecast import forecast_new_levels
+from sbi_churn.tables.errors import SbiChurnError
+from sbi_churn.tables.io import write_table
+from sbi_churn.worlds.synthetic import simulate_study
 
 N_LEVELS, CUT = 16, 12
 

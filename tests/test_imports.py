@@ -14,8 +14,6 @@ OPTIONAL = (
     "sbi_churn.env",
     "sbi_churn.agents",
     "sbi_churn.cli",
-    "sbi_churn.benchmark.human_like",
-    "sbi_churn.benchmark.skill_curves",
 )
 
 

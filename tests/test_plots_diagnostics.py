@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sbi_churn import arviz_compat as azc
+from sbi_churn.inference import arviz_compat as azc
 from sbi_churn.plots.diagnostics import plot_ppc_levels, plot_retention, plot_trace_rank
 
 N_CHAINS, N_DRAWS, N_LEVELS = 3, 200, 10

@@ -9,16 +9,16 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-import sbi_churn.evaluation as evaluation
+import sbi_churn.studies.evaluation as evaluation
 from sbi_churn.cli import main
-from sbi_churn.errors import SbiChurnError
-from sbi_churn.paper_findings import findings
 from sbi_churn.predictors.base import RatePredictor
 from sbi_churn.predictors.baseline import BaselinePredictor
 from sbi_churn.predictors.extended import ExtendedPredictor
-from sbi_churn.reproduction import ReproductionSettings, reproduce, reproduction_configs
-from sbi_churn.reproduction_report import BEGIN, END, write_outputs
-from sbi_churn.synthetic import AgentSpec, simulate_runs, simulate_study
+from sbi_churn.reports.reproduction import BEGIN, END, write_outputs
+from sbi_churn.studies.paper_findings import findings
+from sbi_churn.studies.reproduction import ReproductionSettings, reproduce, reproduction_configs
+from sbi_churn.tables.errors import SbiChurnError
+from sbi_churn.worlds.synthetic import AgentSpec, simulate_runs, simulate_study
 
 AGENTS = {"ppo": AgentSpec(0.5, 40, 4.0), "mcts-drl-myopic": AgentSpec(1.5, 5)}
 HARDEST_AGENTS = {

@@ -12,7 +12,7 @@ import importlib
 
 import click
 
-from ..errors import SbiChurnError
+from ..tables.errors import SbiChurnError
 
 __all__ = ["SUBCOMMANDS", "main"]
 

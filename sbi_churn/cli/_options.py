@@ -13,8 +13,8 @@ class ScalePrecision(click.ParamType):
     def convert(self, value, param, ctx):
         if value is None:
             return None
-        from ..errors import SbiChurnError
         from ..predictors.bayesian import check_scale_precision
+        from ..tables.errors import SbiChurnError
 
         try:
             return check_scale_precision(value)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import click
 
-from ..benchmark import BUNDLED_DIR as DEFAULT_DIR
+from ..virtual_humans import BUNDLED_DIR as DEFAULT_DIR
 
 
 def _out_option(help_text: str):
@@ -77,12 +77,12 @@ def curves(
     """Estimate each level's pass probability as a function of skill (resumable)."""
     import numpy as np
 
-    from ..errors import require
+    from ..tables.errors import require
 
     require("pymunk", "game", "Playing the game")
     from sbi_churn.env import ladder
 
-    from ..benchmark.skill_curves import CurveSettings, curves_from_plays, estimate_skill_curves
+    from ..agents.skill_curves import CurveSettings, curves_from_plays, estimate_skill_curves
 
     settings = CurveSettings(
         skills=tuple(np.round(np.linspace(-3.0, 3.0, n_skills), 6).tolist()),
@@ -116,8 +116,8 @@ def cohort(out_dir: str, players: int | None, seed: int) -> None:
     """Send the cohort through the ladder; write human.csv and cohort_attempts.csv."""
     import dataclasses
 
-    from ..benchmark.cohort import CohortConfig, simulate_cohort
-    from ..io import write_table
+    from ..tables.io import write_table
+    from ..virtual_humans.cohort import CohortConfig, simulate_cohort
 
     out = Path(out_dir)
     skill_curves = _read_curves(out / "skill_curves.csv")
@@ -142,14 +142,14 @@ def cohort(out_dir: str, players: int | None, seed: int) -> None:
 @_out_option("Benchmark folder.")
 def card(out_dir: str) -> None:
     """Write the data card (README.md) and its pass-versus-churn figure from the files."""
-    from ..benchmark.card import write_data_card
+    from ..virtual_humans.card import write_data_card
 
     click.echo(f"{write_data_card(out_dir)}: data card written.")
 
 
 def _check_resume_settings(path: Path, settings: dict) -> None:
     """Record the Monte-Carlo settings before playing; refuse to resume with other ones."""
-    from ..errors import SbiChurnError
+    from ..tables.errors import SbiChurnError
 
     settings = json.loads(json.dumps(settings))  # tuples -> lists, as stored
     if path.is_file():
@@ -168,7 +168,7 @@ def _check_resume_settings(path: Path, settings: dict) -> None:
 def _write_curves(curves, path: Path) -> None:
     import pandas as pd
 
-    from ..io import write_table
+    from ..tables.io import write_table
 
     rows = [
         {
@@ -191,8 +191,8 @@ def _write_curves(curves, path: Path) -> None:
 def _read_curves(path: Path):
     import pandas as pd
 
-    from ..benchmark.cohort import SkillCurves
-    from ..errors import SbiChurnError
+    from ..tables.errors import SbiChurnError
+    from ..virtual_humans.cohort import SkillCurves
 
     if not path.is_file():
         raise SbiChurnError(f"{path}: no skill curves yet; run `sbi-churn benchmark curves` first.")

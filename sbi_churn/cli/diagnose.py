@@ -6,8 +6,8 @@ from pathlib import Path
 
 import click
 
-from ..errors import SbiChurnError
-from ._posterior_report import model_parameters
+from ..reports.posterior import model_parameters
+from ..tables.errors import SbiChurnError
 
 
 @click.command()
@@ -33,8 +33,8 @@ def diagnose(posterior: str, out: str | None, var_names: tuple[str, ...], strict
     Reports R-hat, bulk and tail ESS, divergences, E-BFMI and PSIS-LOO with Pareto-k, and
     explains in plain words each check that fails and what to try.
     """
-    from .. import arviz_compat as azc
-    from ..diagnostics import diagnose as run_diagnose
+    from ..inference import arviz_compat as azc
+    from ..inference.diagnostics import diagnose as run_diagnose
 
     path = Path(posterior)
     if path.is_dir():

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from ..errors import SbiChurnError
+from ..tables.errors import SbiChurnError
 
 PREDICTOR_NAMES = ["baseline", "extended", "bayesian"]
 
@@ -116,14 +116,14 @@ def evaluate(
     Figure 3 box plots, the Figures 4-5 scatter plots, and OUT/report.md linking them all.
     Finished folds are cached, so an interrupted run resumes.
     """
-    from ..evaluation import evaluate as run_grid
     from ..features import compute_feature_tables
-    from ..io import read_human, read_runs, write_table
     from ..plots.evaluation import (
         plot_human_vs_predicted,
         plot_mse_boxplots,
         plot_pass_churn_scatter,
     )
+    from ..studies.evaluation import evaluate as run_grid
+    from ..tables.io import read_human, read_runs, write_table
 
     runs, human = read_runs(runs_path), read_human(human_path)
     present = sorted(runs["agent"].unique())

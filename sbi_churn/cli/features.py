@@ -93,9 +93,9 @@ def features(
     import pandas as pd
     from tqdm.auto import tqdm
 
-    from ..correlation import best_run_correlation
     from ..features import compute_features
-    from ..io import read_human, read_runs, write_table
+    from ..features.correlation import best_run_correlation
+    from ..tables.io import read_human, read_runs, write_table
 
     tables = [read_runs(p, n_levels=n_levels) for p in runs_paths]
     runs = pd.concat(tables, ignore_index=True) if len(tables) > 1 else tables[0]

@@ -6,8 +6,7 @@ from pathlib import Path
 
 import click
 
-from ._options import nuts_options
-from ._posterior_report import (
+from ..reports.posterior import (
     model_parameters,
     residual_coordinates,
     write_diagnostics,
@@ -15,6 +14,7 @@ from ._posterior_report import (
     write_predictions,
     write_report,
 )
+from ._options import nuts_options
 
 
 @click.command()
@@ -88,10 +88,10 @@ def fit(
     """
     from tqdm.auto import tqdm
 
-    from ..diagnostics import diagnose
-    from ..io import read_features, read_human
-    from ..model_store import predictor_to_arviz, save_model
+    from ..inference.diagnostics import diagnose
+    from ..inference.model_store import predictor_to_arviz, save_model
     from ..predictors.bayesian import BayesianPopulationPredictor
+    from ..tables.io import read_features, read_human
 
     out_dir = Path(out)
     steps = tqdm(total=5, desc="fit", unit="step", disable=None)

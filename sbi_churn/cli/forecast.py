@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from ..benchmark import BUNDLED_DIR as BUNDLED
+from ..virtual_humans import BUNDLED_DIR as BUNDLED
 from ._options import nuts_options
 
 
@@ -104,21 +104,21 @@ def forecast(
     import pandas as pd
     from tqdm.auto import tqdm
 
-    from ..diagnostics import diagnose
-    from ..errors import SbiChurnError
     from ..features import compute_features
-    from ..forecast import forecast_new_levels
-    from ..io import read_human, read_runs, write_table
-    from ..model_store import predictor_to_arviz, save_model
+    from ..inference.diagnostics import diagnose
+    from ..inference.model_store import predictor_to_arviz, save_model
     from ..plots.forecast import plot_forecast
     from ..predictors.bayesian import BayesianPopulationPredictor
-    from ._posterior_report import (
+    from ..reports.posterior import (
         model_parameters,
         residual_coordinates,
         write_diagnostics,
         write_plots,
         write_report,
     )
+    from ..studies.forecast import forecast_new_levels
+    from ..tables.errors import SbiChurnError
+    from ..tables.io import read_human, read_runs, write_table
 
     start = time.perf_counter()
     out_dir = Path(out)
@@ -229,9 +229,9 @@ def forecast(
 
 def _comparison_predictors(names: str) -> dict:
     """``"baseline,extended"`` -> fresh predictors by name."""
-    from ..errors import SbiChurnError
     from ..predictors.baseline import BaselinePredictor
     from ..predictors.extended import ExtendedPredictor
+    from ..tables.errors import SbiChurnError
 
     known = {"baseline": BaselinePredictor, "extended": ExtendedPredictor}
     chosen = [n.strip() for n in names.split(",") if n.strip() and n.strip() != "none"]

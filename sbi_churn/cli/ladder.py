@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from ..errors import SbiChurnError, require
+from ..tables.errors import SbiChurnError, require
 
 
 def _env():

@@ -83,7 +83,7 @@ def playtest(
     played. Seeds depend only on (level, agent, run), so the table does not depend on the
     number of workers or the backend.
     """
-    from ..errors import require
+    from ..tables.errors import require
 
     if agent == "ppo" or agent.startswith("mcts-drl"):
         # torch first: the agents extra brings the game too, so one install fixes both.

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from ._posterior_report import write_predictions, write_report
+from ..reports.posterior import write_predictions, write_report
 
 
 @click.command()
@@ -65,7 +65,7 @@ def predict(
     wider by what the features cannot explain. Writes predictions.csv, retention.csv, a
     retention plot and report.md to OUT.
     """
-    from ..model_store import load_model
+    from ..inference.model_store import load_model
 
     out_dir = Path(out)
     features, source = _features(features_path, runs_path, agent, feature_set)
@@ -90,18 +90,18 @@ def predict(
 
 def _features(features_path, runs_path, agent, feature_set):
     """The Features table to predict, read or computed from Runs; and where it came from."""
-    from ..errors import SbiChurnError
+    from ..tables.errors import SbiChurnError
 
     if (features_path is None) == (runs_path is None):
         raise SbiChurnError("give exactly one of --features and --runs")
     if features_path is not None:
-        from ..io import read_features
+        from ..tables.io import read_features
 
         return read_features(features_path), f"`{features_path}`"
     if agent is None or feature_set is None:
         raise SbiChurnError("--runs needs --agent and --set (those the model was fitted with)")
     from ..features import compute_features
-    from ..io import read_runs
+    from ..tables.io import read_runs
 
     table = compute_features(read_runs(runs_path), agent, feature_set)
     return table, f"{feature_set} of {agent} from `{runs_path}`"

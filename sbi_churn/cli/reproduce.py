@@ -91,9 +91,9 @@ def reproduce(
     OUT/reproduction.md links them all beside the paper's numbers. --seed seeds the folds, the
     extended predictor and NUTS. Resumable: stop it with Ctrl-C and run it again.
     """
-    from ..reproduction import ReproductionSettings
-    from ..reproduction import reproduce as run
-    from ..reproduction_report import check_docs_page, write_outputs
+    from ..reports.reproduction import check_docs_page, write_outputs
+    from ..studies.reproduction import ReproductionSettings
+    from ..studies.reproduction import reproduce as run
 
     settings = ReproductionSettings(
         folds=folds,

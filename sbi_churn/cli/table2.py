@@ -74,14 +74,14 @@ def table2(
     methods,
 ) -> None:
     """Play the paper's Table 2 experiment and write it as Markdown and CSV (resumable)."""
-    from ..errors import require
+    from ..tables.errors import require
 
     # torch first: the agents extra brings the game too, so one install fixes both.
     require("torch", "agents", "The Table 2 experiment")
     require("pymunk", "game", "The Table 2 experiment")
     from sbi_churn.agents.runner import parse_levels
     from sbi_churn.agents.table2 import run_table2
-    from sbi_churn.io import read_human
+    from sbi_churn.tables.io import read_human
 
     _, markdown = run_table2(
         out,

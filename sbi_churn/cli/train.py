@@ -92,7 +92,7 @@ def train(
     fresh,
 ) -> None:
     """Train one PPO policy across LEVELS (paper hyperparameters), resuming from OUT."""
-    from ..errors import require
+    from ..tables.errors import require
 
     # torch first: the agents extra brings the game too, so one install fixes both.
     require("torch", "agents", "Training PPO")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from ..io import read_table
+from ..tables.io import read_table
 
 
 @click.command()

@@ -22,8 +22,8 @@ def plot_best_run_correlation(
 ):
     """One line per F3 feature: Spearman rho with the human pass rate vs best-run percentage.
 
-    ``table`` is :func:`sbi_churn.correlation.best_run_correlation`'s output. The maximum of
-    each curve is marked.
+    ``table`` is :func:`sbi_churn.features.correlation.best_run_correlation`'s output. The
+    maximum of each curve is marked.
     """
     figure = new_figure(figsize=(6, 4))
     ax = figure.add_subplot()

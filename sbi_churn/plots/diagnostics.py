@@ -1,7 +1,7 @@
 """Plots of a posterior: trace and rank plots, predictive bands over levels, retention curve.
 
-Plots take ArviZ objects (either stack, read through :mod:`sbi_churn.arviz_compat`) or tables,
-never models. They are drawn with matplotlib directly on the Agg canvas rather than with
+Plots take ArviZ objects (either stack, read through :mod:`sbi_churn.inference.arviz_compat`) or
+tables, never models. They are drawn with matplotlib directly on the Agg canvas rather than with
 ArviZ's own plotting, whose functions and return types differ between ArviZ 0.x and 1.x: the
 same call gives the same figure on both stacks. Each function returns the ``Figure`` and
 writes a PNG when ``path`` is given.
@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .. import arviz_compat as azc
+from ..inference import arviz_compat as azc
 from ._common import new_figure, save
 
 __all__ = ["plot_ppc_levels", "plot_retention", "plot_trace_rank"]

@@ -1,6 +1,6 @@
 """Figures of the evaluation: the paper's Figure 3 (MSE box plots) and Figures 4-5 (scatters).
 
-All take the tables of :func:`sbi_churn.evaluation.evaluate` (``folds``, ``predictions``)
+All take the tables of :func:`sbi_churn.studies.evaluation.evaluate` (``folds``, ``predictions``)
 or a Human table, return a matplotlib Figure and save it when given a path.
 """
 
@@ -104,7 +104,7 @@ def plot_human_vs_predicted(
     """Predicted against human rates for one configuration, coloured by level.
 
     ``predictions`` has ``level``, ``pass_rate``, ``churn_rate``, ``human_pass_rate``,
-    ``human_churn_rate`` (the held-out rows of :func:`sbi_churn.evaluation.evaluate`) and,
+    ``human_churn_rate`` (the held-out rows of :func:`sbi_churn.studies.evaluation.evaluate`) and,
     when present, ``*_lo`` / ``*_hi`` drawn as vertical interval bars.
     """
     figure = new_figure(figsize=(10, 4.4))

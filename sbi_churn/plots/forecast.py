@@ -17,7 +17,8 @@ def plot_forecast(
     """Two panels (pass, churn) over levels: the interval band and mean, fitted telemetry as
     grey dots, held-back telemetry as red dots, and the cut as a dashed line.
 
-    ``predictions`` is :attr:`sbi_churn.forecast.ForecastResult.predictions` (indexed by level).
+    ``predictions`` is :attr:`sbi_churn.studies.forecast.ForecastResult.predictions` (indexed
+    by level).
     """
     figure = new_figure(figsize=(11, 6.5))
     axes = figure.subplots(2, 1, sharex=True)

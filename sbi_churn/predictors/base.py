@@ -10,7 +10,7 @@ on every level before it (who is still playing), so
 
 Predictors follow scikit-learn's contract: ``__init__`` only stores parameters, ``fit`` returns
 ``self``, learned state ends in ``_``, inputs are validated once here at the boundary, and
-``predict`` before ``fit`` raises :class:`~sbi_churn.errors.NotFittedError`.
+``predict`` before ``fit`` raises :class:`~sbi_churn.tables.errors.NotFittedError`.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..errors import NotFittedError, TableError
 from ..tables import validate_features, validate_human
+from ..tables.errors import NotFittedError, TableError
 
 __all__ = ["RatePredictor", "check_fit_inputs", "check_predict_inputs"]
 

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..errors import SbiChurnError
+from ..tables.errors import SbiChurnError
 
 __all__ = ["PredictiveMixin"]
 

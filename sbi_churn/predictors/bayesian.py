@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..errors import SbiChurnError, TableError
+from ..tables.errors import SbiChurnError, TableError
 from .base import RatePredictor
 from .bayes_predictive import PredictiveMixin
 

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..errors import SbiChurnError
 from ..tables import validate_human
+from ..tables.errors import SbiChurnError
 
 __all__ = ["write_data_card"]
 
@@ -159,17 +159,17 @@ def write_data_card(folder: str | Path, *, figure: bool = True) -> Path:
         "## How it was made",
         "",
         "1. **Levels**: the committed 168-level ladder (`env/levels/`, generator seed 20211018).",
-        "2. **Human-like players** (`sbi_churn.benchmark.human_like`) play every level at the "
+        "2. **Human-like players** (`sbi_churn.agents.human_like`) play every level at the "
         "human move limit with a bounded-rational policy unlike the AI agents: a softmax over "
         "the visible value of each move (goal bubbles, obstacles, group size, boosters) whose "
         "temperature falls with skill; no search.",
-        f"3. **Skill curves** (`sbi_churn.benchmark.skill_curves`): {n_plays} levels played "
+        f"3. **Skill curves** (`sbi_churn.agents.skill_curves`): {n_plays} levels played "
         f"{curve_settings.get('episodes', '?')} times at each of "
         f"{len(curve_settings.get('skills', [])) or '?'} skills "
         f"(fidelity `{curve_settings.get('fidelity', '?')}`, seed "
         f"{curve_settings.get('seed', '?')}); pass probability per attempt made monotone in "
         "skill by isotonic regression.",
-        f"4. **Cohort** (`sbi_churn.benchmark.cohort`): {cohort_config.get('n_players', '?')} "
+        f"4. **Cohort** (`sbi_churn.virtual_humans.cohort`): {cohort_config.get('n_players', '?')} "
         "players with frustration that builds over failures and across levels, boredom on too-"
         "easy levels, a background hazard and slow learning (settings below).",
         "",

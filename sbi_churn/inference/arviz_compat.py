@@ -399,7 +399,7 @@ def loo(obj: Any, var_name: str | None = None) -> LooResult:
     summed = sum(ll[n].astype(float) for n in names).rename(joint)
     data = _assemble({"posterior": group(obj, "posterior"), "log_likelihood": summed.to_dataset()})
     with warnings.catch_warnings():
-        # High Pareto-k is reported through LooResult and sbi_churn.diagnostics, in words.
+        # High Pareto-k is reported through LooResult and sbi_churn.inference.diagnostics, in words.
         warnings.filterwarnings("ignore", message=".*Pareto distribution.*")
         res = az.loo(data, pointwise=True, var_name=joint)
     if ARVIZ_MAJOR == 0:

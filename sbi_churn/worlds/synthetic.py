@@ -24,8 +24,8 @@ import numpy as np
 import pandas as pd
 from scipy import special
 
-from .population.paper_simulation import PopulationParams, simulate_population
-from .tables import validate_human, validate_runs
+from ..population.paper_simulation import PopulationParams, simulate_population
+from ..tables import validate_human, validate_runs
 
 __all__ = [
     "DEFAULT_AGENTS",

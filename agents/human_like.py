@@ -22,7 +22,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-
 from sbi_churn.env import BlastGame
 from sbi_churn.env import effects as fx
 

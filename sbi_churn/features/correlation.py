@@ -17,8 +17,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from .features import agent_runs, check_run_levels, n_best_runs, rank_best_runs
-from .tables import add_run_metrics, validate_human, validate_runs
+from ..tables import add_run_metrics, validate_human, validate_runs
+from .compute import agent_runs, check_run_levels, n_best_runs, rank_best_runs
 
 __all__ = ["DEFAULT_BEST_RUN_PERCENTAGES", "F3_METRICS", "best_run_correlation"]
 

@@ -1,7 +1,7 @@
 """Per-level pass probability as a function of skill, by Monte-Carlo play of human-like players.
 
 For each level ``l`` and each skill ``s_j`` of a grid, ``episodes`` games are played by
-:class:`~sbi_churn.benchmark.human_like.HumanLikePlayer` at the human move limit. The estimate
+:class:`~sbi_churn.agents.human_like.HumanLikePlayer` at the human move limit. The estimate
 
 .. math::
 
@@ -24,14 +24,13 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from sbi_churn.env import BlastGame, Level
 from sklearn.isotonic import IsotonicRegression
 from tqdm.auto import tqdm
 
-from sbi_churn.env import BlastGame, Level
-
-from ..errors import SbiChurnError
-from ..io import write_table
-from .cohort import SkillCurves
+from ..tables.errors import SbiChurnError
+from ..tables.io import write_table
+from ..virtual_humans.cohort import SkillCurves
 from .human_like import HumanLikePlayer, HumanLikeSettings
 
 __all__ = ["CurveSettings", "curves_from_plays", "estimate_skill_curves", "play_level"]

@@ -1,4 +1,4 @@
-"""Files and Markdown of :func:`sbi_churn.reproduction.reproduce`: tables, figures, the report.
+"""Files and Markdown of :func:`sbi_churn.studies.reproduction.reproduce`: tables, figures, report.
 
 :func:`write_outputs` writes to one flat folder (the fit cache aside)::
 
@@ -27,10 +27,10 @@ from pathlib import Path
 
 import pandas as pd
 
-from .benchmark import BUNDLED_DIR as BUNDLED
-from .errors import SbiChurnError
-from .paper_findings import PAPER_FIGURE2, PAPER_TABLE1, PAPER_TABLE2
-from .reproduction import ReproductionResult
+from ..studies.paper_findings import PAPER_FIGURE2, PAPER_TABLE1, PAPER_TABLE2
+from ..studies.reproduction import ReproductionResult
+from ..tables.errors import SbiChurnError
+from ..virtual_humans import BUNDLED_DIR as BUNDLED
 
 __all__ = ["BEGIN", "END", "check_docs_page", "render_report", "update_docs_page", "write_outputs"]
 
@@ -67,14 +67,14 @@ def write_outputs(
     wall_s: float | None = None,
 ) -> Path:
     """Write every table, figure and ``reproduction.md`` under ``out``; return the report."""
-    from .evaluation import table1_markdown
-    from .io import write_table
-    from .plots.correlation import plot_best_run_correlation
-    from .plots.evaluation import (
+    from ..plots.correlation import plot_best_run_correlation
+    from ..plots.evaluation import (
         plot_human_vs_predicted,
         plot_mse_boxplots,
         plot_pass_churn_scatter,
     )
+    from ..studies.evaluation import table1_markdown
+    from ..tables.io import write_table
 
     if docs_page is not None:
         check_docs_page(docs_page)
@@ -209,7 +209,7 @@ def _figure2_summary(correlation: pd.DataFrame) -> str:
 
 
 def _table2_paper_means() -> str:
-    from .agents.table2 import LABELS
+    from ..agents.table2 import LABELS
 
     lines = [
         "| Method | pass rate | moves-left ratio | cleared goals |",
@@ -269,7 +269,7 @@ def render_report(
     wall_s: float | None = None,
 ) -> str:
     """The report's Markdown body (sections at ``##``); ``link`` maps a file name to its URL."""
-    from .evaluation import table1_markdown
+    from ..studies.evaluation import table1_markdown
 
     t1 = result.table1
     lines = [

@@ -40,8 +40,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pandas as pd
 
-from ..errors import SbiChurnError
 from ..tables import validate_human
+from ..tables.errors import SbiChurnError
 
 __all__ = ["CohortConfig", "SkillCurves", "simulate_cohort"]
 

@@ -7,7 +7,7 @@ from typing import Any
 
 import pandas as pd
 
-from ..io import write_table
+from ..tables.io import write_table
 
 __all__ = [
     "model_parameters",
@@ -21,7 +21,7 @@ __all__ = [
 def model_parameters(posterior: Any) -> list[str] | None:
     """The population model's parameters present in a posterior (global sites and difficulty
     residuals, not derived sites), or ``None`` (check everything) for another model."""
-    from .. import arviz_compat as azc
+    from ..inference import arviz_compat as azc
     from ..population.bayes_model import GLOBAL_SITES
 
     present = set(azc.group(posterior, "posterior").data_vars)
@@ -50,7 +50,7 @@ def write_predictions(
 
 
 def write_diagnostics(report: Any, out_dir: Path) -> Path:
-    """``diagnostics.md`` from a :class:`~sbi_churn.diagnostics.DiagnosticsReport`."""
+    """``diagnostics.md`` from a :class:`~sbi_churn.inference.diagnostics.DiagnosticsReport`."""
     path = out_dir / "diagnostics.md"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(report.to_markdown())
@@ -66,7 +66,7 @@ def write_plots(
     var_names: list[str] | None = None,
 ) -> dict[str, str]:
     """PNG plots; returns ``{description: file name}`` of those written."""
-    from .. import arviz_compat as azc
+    from ..inference import arviz_compat as azc
     from ..plots.diagnostics import plot_ppc_levels, plot_retention, plot_trace_rank
 
     files = {}

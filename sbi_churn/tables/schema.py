@@ -1,11 +1,11 @@
 """Data contracts: the Runs, Human and Features tables, and their validators.
 
 Every table enters the package through :func:`validate_runs`, :func:`validate_human` or
-:func:`validate_features` (the readers in :mod:`sbi_churn.io` call them). A validator returns a
-copy with canonical dtypes and raises :class:`~sbi_churn.errors.TableError` at the first
-violation, naming the source, the row, the level and the column. Nothing is dropped, clipped or
-rounded: a lossless conversion (``3.0`` to ``3``, ``"true"`` to ``True``) is the most a validator
-does to a value.
+:func:`validate_features` (the readers in :mod:`sbi_churn.tables.io` call them). A validator
+returns a copy with canonical dtypes and raises :class:`~sbi_churn.tables.errors.TableError` at
+the first violation, naming the source, the row, the level and the column. Nothing is dropped,
+clipped or rounded: a lossless conversion (``3.0`` to ``3``, ``"true"`` to ``True``) is the most
+a validator does to a value.
 
 Runs
     One row per AI play of one level. Key ``(level, agent, run)``.

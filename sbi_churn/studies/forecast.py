@@ -25,8 +25,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .errors import SbiChurnError
-from .predictors.base import check_fit_inputs
+from ..predictors.base import check_fit_inputs
+from ..tables.errors import SbiChurnError
 
 __all__ = ["ForecastResult", "forecast_new_levels"]
 
@@ -99,9 +99,9 @@ def forecast_new_levels(
         ``name -> unfitted predictor`` to fit on the same split (default: the paper's
         baseline and extended predictors). ``{}`` compares nothing.
     """
-    from .predictors.baseline import BaselinePredictor
-    from .predictors.bayesian import BayesianPopulationPredictor
-    from .predictors.extended import ExtendedPredictor
+    from ..predictors.baseline import BaselinePredictor
+    from ..predictors.bayesian import BayesianPopulationPredictor
+    from ..predictors.extended import ExtendedPredictor
 
     if not 0 < interval < 1:
         raise SbiChurnError(f"interval must be in (0, 1); got {interval}.")

@@ -33,8 +33,8 @@ import numpy as np
 import pandas as pd
 from sklearn.model_selection import KFold
 
-from .predictors.base import RatePredictor, check_fit_inputs
-from .tables import validate_human
+from ..predictors.base import RatePredictor, check_fit_inputs
+from ..tables import validate_human
 
 __all__ = [
     "RATES",

@@ -33,8 +33,8 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from .errors import TableError
-from .tables import add_run_metrics, validate_features, validate_human, validate_runs
+from ..tables import add_run_metrics, validate_features, validate_human, validate_runs
+from ..tables.errors import TableError
 
 __all__ = [
     "DEFAULT_GOALS_BEST_FRACTION",

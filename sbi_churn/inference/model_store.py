@@ -43,9 +43,9 @@ from unittest import mock
 import numpy as np
 import pandas as pd
 
+from ..tables.errors import SbiChurnError
+from ..tables.io import read_features, read_human, write_table
 from . import arviz_compat as azc
-from .errors import SbiChurnError
-from .io import read_features, read_human, write_table
 
 __all__ = ["FORMAT_VERSION", "MODEL_FILES", "load_model", "predictor_to_arviz", "save_model"]
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import pandas as pd
 
 from .errors import TableError
-from .tables import TableKind, detect_kind, validate
+from .schema import TableKind, detect_kind, validate
 
 __all__ = ["read_features", "read_human", "read_runs", "read_table", "write_table"]
 

@@ -8,14 +8,14 @@
     runs_mcts-hardest.parquet     optional: the four MCTS variants and PPO on the five hardest
                                   levels (the Runs of ``sbi-churn table2``), for Table 2
 
-and runs the paper's grid with :func:`sbi_churn.evaluation.evaluate`: the 12 configurations
+and runs the paper's grid with :func:`sbi_churn.studies.evaluation.evaluate`: the 12 configurations
 ``{Baseline, Extended} x {DRL, MCTS} x {F16, F3, F3P}`` in the paper's Table 1 order, plus the
 Bayesian population model with each feature set (of ``bayesian_agent``), 5-fold CV over the
 levels with telemetry. Every (configuration, fold) fit is cached under ``OUT/cache`` keyed by the
 data's fingerprint and every setting, so a rerun skips finished fits. The findings the paper
 draws from its tables are then checked on ours
-(:func:`sbi_churn.paper_findings.findings`). :mod:`sbi_churn.reproduction_report` writes the
-files and the report.
+(:func:`sbi_churn.studies.paper_findings.findings`). :mod:`sbi_churn.reports.reproduction`
+writes the files and the report.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from .errors import SbiChurnError
+from ..tables.errors import SbiChurnError
 from .paper_findings import FEATURE_SETS, PAPER_AGENTS, POINT_PREDICTORS, Finding, findings
 
 __all__ = [
@@ -114,7 +114,7 @@ class BenchmarkTables:
 
 @dataclass
 class ReproductionResult:
-    """What :func:`reproduce` computed; :func:`sbi_churn.reproduction_report.write_outputs`
+    """What :func:`reproduce` computed; :func:`sbi_churn.reports.reproduction.write_outputs`
     writes it."""
 
     tables: BenchmarkTables
@@ -151,7 +151,7 @@ def read_benchmark(folder: str | Path) -> BenchmarkTables:
     SbiChurnError
         One line naming the first missing table and the command that makes it.
     """
-    from .io import read_human, read_runs
+    from ..tables.io import read_human, read_runs
 
     folder = Path(folder)
     if not folder.is_dir():
@@ -193,8 +193,8 @@ def reproduction_configs(settings: ReproductionSettings) -> list[tuple[str, str,
 
 def make_predictors(settings: ReproductionSettings) -> dict:
     """Unfitted predictors by name, from the settings."""
-    from .predictors.baseline import BaselinePredictor
-    from .predictors.extended import ExtendedPredictor
+    from ..predictors.baseline import BaselinePredictor
+    from ..predictors.extended import ExtendedPredictor
 
     out = {
         "baseline": BaselinePredictor(),
@@ -207,7 +207,7 @@ def make_predictors(settings: ReproductionSettings) -> dict:
     }
     if not settings.skip_bayesian:
         try:
-            from .predictors.bayesian import BayesianPopulationPredictor
+            from ..predictors.bayesian import BayesianPopulationPredictor
         except ImportError as exc:
             raise SbiChurnError(
                 f"the Bayesian predictor is not available ({exc}); pass --skip-bayesian"
@@ -244,9 +244,9 @@ def reproduce(
     ``predictors`` (name -> predictor or factory) replaces :func:`make_predictors`' (for tests
     and for your own predictors under the same names). Fits are cached under ``out/cache``.
     """
-    from .correlation import best_run_correlation
+    from ..features import compute_feature_tables
+    from ..features.correlation import best_run_correlation
     from .evaluation import evaluate
-    from .features import compute_feature_tables
 
     settings = settings or ReproductionSettings()
     tables = read_benchmark(folder)
@@ -312,7 +312,7 @@ def _table2(tables: BenchmarkTables, notes: list[str]):
             + HARDEST_COMMAND.replace("FOLDER", str(tables.folder))
         )
         return None, None
-    from .agents.table2 import hardest_levels, summarise, to_markdown
+    from ..agents.table2 import hardest_levels, summarise, to_markdown
 
     runs = tables.hardest
     levels = sorted(int(x) for x in runs["level"].unique())

@@ -1,0 +1,1 @@
+"""Inference: ArviZ conversion, convergence diagnostics and saved fitted models."""

@@ -1,0 +1,1 @@
+"""Reports: the Markdown and files written for a posterior fit and for the paper's reproduction."""

@@ -1,0 +1,1 @@
+"""Studies: cross-validated evaluation, forecasts of new levels and the paper's reproduction."""
