@@ -10,7 +10,7 @@ Modules, one job each (torch is imported only by the PPO modules):
 - :mod:`.runner` (and :mod:`.ray_backend`): many runs, resumable, local pool or Ray,
   ``sbi-churn playtest``.
 - :mod:`.table2`: the paper's Table 2, ``sbi-churn table2``.
-- :mod:`.toy_game`: a tiny grid game with the game's protocol, for tests.
+- :mod:`.games`: the games the agents play, by name (the blast puzzle; tests add a toy game).
 - :mod:`.human_like` and :mod:`.skill_curves`: the virtual-human benchmark's players, and the
   skill curves (pass probability against skill, per level) their play gives the cohort.
 """

@@ -20,19 +20,37 @@ the real game's spawns, the agent's choices and the planner's own generator.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
+from functools import lru_cache, partial
 from typing import Any
 
 import numpy as np
 
 from sbi_churn.tables.errors import SbiChurnError
 
-from .mcts import MCTS, VARIANTS
+from .games import game_named
+from .mcts import MCTS, VARIANTS, MCTSConfig
 
-__all__ = ["AGENTS", "AgentSpec", "drl_rollout_policy", "one_blas_thread", "play_run"]
+__all__ = ["AGENTS", "Agent", "AgentSpec", "drl_rollout_policy", "one_blas_thread", "play_run"]
 
-AGENTS = ("ppo", "mcts-vanilla", "mcts-drl", "mcts-myopic", "mcts-drl-myopic", "random", "greedy")
+#: A player's choice of tap: ``(game, rng) -> tap``.
+Choose = Callable[[Any, np.random.Generator], int]
+
+
+@dataclass(frozen=True)
+class Agent:
+    """An entry of :data:`AGENTS`: what a named agent needs and how it plays.
+
+    A planner (``mcts`` set: MCTS with these settings) or a policy (``policy(spec)`` gives the
+    ``(game, rng) -> tap`` it plays). ``budget_multiplier`` is its default move budget over the
+    human move limit; ``needs_checkpoint`` says it reads a PPO checkpoint.
+    """
+
+    needs_checkpoint: bool = False
+    budget_multiplier: float = 1.0
+    mcts: MCTSConfig | None = None
+    policy: Callable[[AgentSpec], Choose] | None = None
 
 
 class AgentError(SbiChurnError):
@@ -46,8 +64,9 @@ class AgentSpec:
     ``move_budget_multiplier`` defaults to 4 for PPO (the paper's Sec. 4.1) and 1 (the human
     move limit) for everyone else. ``fidelity`` is the real game's; ``planning_fidelity`` the
     MCTS simulator's. ``mcts`` overrides :class:`~sbi_churn.agents.mcts.MCTSConfig` fields
-    (e.g. ``{"iterations": 50}``). ``game`` is ``"blast"`` or ``"toy"`` (tests); a
-    ``levels_folder`` of ``level_NNN.json`` files replaces the committed ladder.
+    (e.g. ``{"iterations": 50}``). ``game`` names an entry of
+    :data:`~sbi_churn.agents.games.GAMES`; a ``levels_folder`` of ``level_NNN.json`` files
+    replaces the committed ladder.
     """
 
     name: str
@@ -62,39 +81,37 @@ class AgentSpec:
     def __post_init__(self) -> None:
         if self.name not in AGENTS:
             raise AgentError(f"unknown agent {self.name!r}; choose one of {', '.join(AGENTS)}")
-        if (self.name == "ppo" or "drl" in self.name) and not self.checkpoint:
+        if self.agent.needs_checkpoint and not self.checkpoint:
             raise AgentError(
                 f"agent {self.name!r} needs a PPO checkpoint (--checkpoint FOLDER); train one "
                 "with `sbi-churn train-ppo`"
             )
 
     @property
+    def agent(self) -> Agent:
+        """This agent's entry of :data:`AGENTS`."""
+        return AGENTS[self.name]
+
+    @property
     def multiplier(self) -> float:
         if self.move_budget_multiplier is not None:
             return float(self.move_budget_multiplier)
-        return 4.0 if self.name == "ppo" else 1.0
+        return self.agent.budget_multiplier
 
     @property
     def mcts_config(self):
-        return replace(VARIANTS[self.name], **self.mcts)
+        return replace(self.agent.mcts, **self.mcts)
 
     def extras(self) -> dict:
         """Columns stating how the runs were made (fidelity, search budget)."""
         out: dict[str, Any] = {"fidelity": self.fidelity, "budget_multiplier": self.multiplier}
-        if self.name.startswith("mcts"):
+        if self.agent.mcts is not None:
             out["planning_fidelity"] = self.planning_fidelity
             out["iterations"] = self.mcts_config.iterations
         return out
 
 
 # -- games and observations -------------------------------------------------------------------
-
-
-@lru_cache(maxsize=4)
-def _ladder() -> list:
-    from sbi_churn.env import ladder
-
-    return ladder()
 
 
 def check_levels(spec: AgentSpec, levels: list[int]) -> None:
@@ -104,49 +121,17 @@ def check_levels(spec: AgentSpec, levels: list[int]) -> None:
     ``level_NNN.json`` for every level asked for. Checked before any run is played, so a typo
     in ``--levels`` does not surface as a traceback from a worker.
     """
-    if spec.game == "toy":
-        return
-    if spec.levels_folder is not None:
-        from pathlib import Path
-
-        folder = Path(spec.levels_folder)
-        missing = [lv for lv in levels if not (folder / f"level_{int(lv):03d}.json").is_file()]
-        where = f"{folder} has no level_NNN.json for"
-    else:
-        n = len(_ladder())
-        missing = [lv for lv in levels if not 1 <= lv <= n]
-        where = f"the committed ladder has levels 1-{n}, not"
-    if missing:
-        shown = ", ".join(str(lv) for lv in missing[:5]) + (" ..." if len(missing) > 5 else "")
-        raise SbiChurnError(f"levels: {where} {shown} ({len(missing)} of {len(levels)} asked for)")
+    game_named(spec.game).check_levels(levels, spec.levels_folder)
 
 
 def make_game(spec: AgentSpec, level: int, seed: int, fidelity: str) -> Any:
     """The game of ``level`` with this agent's move budget."""
-    if spec.game == "toy":
-        from .toy_game import make_toy_game
-
-        return make_toy_game(level, seed, spec.multiplier)
-    from sbi_churn.env import BlastGame, load_level
-
-    if spec.levels_folder is not None:
-        lvl = load_level(f"{spec.levels_folder}/level_{int(level):03d}.json")
-    else:
-        lvl = _ladder()[level - 1]
-    budget = max(1, round(lvl.move_limit * spec.multiplier))
-    return BlastGame(lvl, seed=seed, move_budget=budget, fidelity=fidelity)
+    return game_named(spec.game).make(level, seed, spec.multiplier, fidelity, spec.levels_folder)
 
 
 def observe(spec: AgentSpec, game: Any, obs_mode: str) -> dict:
     """The policy's observation of ``game`` (the same one the environment gives PPO)."""
-    if spec.game == "toy":
-        from .toy_game import toy_observation
-
-        return toy_observation(game)
-    from sbi_churn.env.render import compact_grid, frame, vector
-
-    image = frame(game) if obs_mode == "rgb" else compact_grid(game)
-    return {"image": image, "vector": vector(game)}
+    return game_named(spec.game).observe(game, obs_mode)
 
 
 @lru_cache(maxsize=4)
@@ -157,9 +142,8 @@ def _policy(folder: str, game: str = "blast"):
     from .checkpoint import CheckpointError, PPOPolicy
 
     policy = PPOPolicy(folder)
-    if game == "blast":
-        from sbi_churn.env.render import observation_shapes
-
+    observation_shapes = game_named(game).observation_shapes
+    if observation_shapes is not None:
         meta = policy.meta
         image, vector_size = observation_shapes(policy.obs_mode)
         wanted = (list(image), vector_size)
@@ -238,14 +222,25 @@ def _masked_draw(game: Any, cdf: np.ndarray, rng: np.random.Generator) -> int:
     )
 
 
-def _baseline_policy(spec: AgentSpec):
-    from .mcts import uniform_rollout_policy
+def _baseline_policy(name: str, spec: AgentSpec) -> Choose:
+    return game_named(spec.game).baseline_policy(name)
 
-    if spec.game == "toy":
-        return uniform_rollout_policy  # the toy game has no greedy policy of its own
-    from sbi_churn.env.policies import goal_greedy_policy, random_policy
 
-    return random_policy if spec.name == "random" else goal_greedy_policy
+def _ppo_policy(spec: AgentSpec) -> Choose:
+    policy = _policy(spec.checkpoint, spec.game)
+    return lambda g, r: policy.act(observe(spec, g, policy.obs_mode), g.action_mask(), r)
+
+
+#: The Runs table's agents by name (its ``agent`` column); see the module docstring.
+AGENTS: dict[str, Agent] = {
+    "ppo": Agent(needs_checkpoint=True, budget_multiplier=4.0, policy=_ppo_policy),
+    **{
+        name: Agent(needs_checkpoint=config.rollout_policy == "drl", mcts=config)
+        for name, config in VARIANTS.items()
+    },
+    "random": Agent(policy=partial(_baseline_policy, "random")),
+    "greedy": Agent(policy=partial(_baseline_policy, "greedy")),
+}
 
 
 # -- one run ----------------------------------------------------------------------------------
@@ -258,7 +253,7 @@ def play_run(spec: AgentSpec, level: int, seed: int) -> dict:
     game_seed, agent_seed = (int(s) for s in rng.integers(2**31, size=2))
     game = make_game(spec, level, game_seed, spec.fidelity)
     total = 0.0
-    if spec.name.startswith("mcts"):
+    if spec.agent.mcts is not None:
         one_blas_thread()
         config = spec.mcts_config
         sim = make_game(spec, level, game_seed, spec.planning_fidelity)
@@ -270,13 +265,7 @@ def play_run(spec: AgentSpec, level: int, seed: int) -> dict:
             planner.advance(action, game)
     else:
         agent_rng = np.random.default_rng(agent_seed)
-        if spec.name == "ppo":
-            policy = _policy(spec.checkpoint, spec.game)
-            choose = lambda g, r: policy.act(  # noqa: E731
-                observe(spec, g, policy.obs_mode), g.action_mask(), r
-            )
-        else:
-            choose = _baseline_policy(spec)
+        choose = spec.agent.policy(spec)
         while not game.done:
             total += game.step(choose(game, agent_rng))[0]
     return {

@@ -27,6 +27,7 @@ import torch
 from torch import nn
 
 from .checkpoint import CheckpointError, build_agent, load_checkpoint, save_checkpoint
+from .games import game_named
 from .icm import ICM
 from .ppo_losses import clipped_policy_loss, entropy_bonus, gae, value_loss
 from .vec_env import EnvSpec, VecEnv
@@ -82,7 +83,8 @@ def _config_record(config: PPOConfig, env: EnvSpec) -> dict:
     head on the blast game's compact grid, the dense one otherwise."""
     head = config.policy_head
     if head == "auto":
-        head = "spatial" if env.obs_mode == "compact" and env.game == "blast" else "dense"
+        spatial = env.obs_mode == "compact" and game_named(env.game).spatial_head
+        head = "spatial" if spatial else "dense"
     return {**asdict(config), "policy_head": head}
 
 

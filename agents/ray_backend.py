@@ -18,8 +18,8 @@ from collections.abc import Callable
 
 from sbi_churn.tables.errors import require
 
+from .chunks import Chunk, play_chunk
 from .players import AgentSpec
-from .runner import Chunk, play_chunk
 
 __all__ = ["run_ray"]
 

@@ -16,10 +16,8 @@ Backends: ``"local"`` (a process pool on this machine; 1 worker plays in this pr
 
 from __future__ import annotations
 
-import hashlib
 import os
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -29,17 +27,10 @@ from sbi_churn.tables import RUNS, validate_runs
 from sbi_churn.tables.errors import SbiChurnError
 from sbi_churn.tables.io import write_table
 
-from .players import AgentSpec, check_levels, play_run
+from .chunks import Chunk, play_chunk, run_seed
+from .players import AgentSpec, check_levels
 
 __all__ = ["Chunk", "RunStore", "parse_levels", "play_chunk", "playtest", "run_seed"]
-
-
-def run_seed(level: int, agent: str, run: int) -> int:
-    """The seed of run ``run`` of ``agent`` on ``level``: a 32-bit draw of a ``SeedSequence``
-    whose entropy is ``(level, run, sha256(agent))``; stable across processes and versions."""
-    agent_code = int.from_bytes(hashlib.sha256(agent.encode()).digest()[:8], "little")
-    state = np.random.SeedSequence([int(level), int(run), agent_code]).generate_state(1)
-    return int(state[0])
 
 
 def parse_levels(text: str) -> list[int]:
@@ -62,23 +53,6 @@ def parse_levels(text: str) -> list[int]:
     if not levels or min(levels) < 1:
         raise SbiChurnError(f"levels {text!r}: give 1-based levels such as 1-168 or 3,7")
     return sorted(set(levels))
-
-
-@dataclass(frozen=True)
-class Chunk:
-    """Runs ``runs`` of one ``level``: the unit of work and of saving."""
-
-    level: int
-    runs: tuple[int, ...]
-
-
-def play_chunk(spec: AgentSpec, level: int, runs: tuple[int, ...]) -> list[dict]:
-    """Play the runs of one chunk; Runs-table rows with ``agent`` and ``run`` filled in."""
-    rows = []
-    for run in runs:
-        row = play_run(spec, level, run_seed(level, spec.name, run))
-        rows.append({"agent": spec.name, "run": int(run), **row})
-    return rows
 
 
 class RunStore:
@@ -231,7 +205,7 @@ def playtest(
     store = RunStore(out)
     done = store.done(spec.name, spec.extras())
     if chunk_size is None:
-        chunk_size = 5 if spec.name.startswith("mcts") else 50
+        chunk_size = 5 if spec.agent.mcts is not None else 50
     chunks = plan_chunks(levels, runs, chunk_size, done)
     bar = None
     if progress:

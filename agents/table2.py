@@ -17,77 +17,13 @@ from pathlib import Path
 import pandas as pd
 
 from sbi_churn.studies.reproduction import HARDEST_FILE
-from sbi_churn.tables import add_run_metrics
+from sbi_churn.studies.table2 import METHODS, hardest_levels, summarise, to_markdown
 from sbi_churn.tables.io import write_table
 
-from .players import AgentSpec
+from .players import AGENTS, AgentSpec
 from .runner import playtest
 
-__all__ = ["METHODS", "hardest_levels", "run_table2", "summarise", "to_markdown"]
-#: Table 2's rows, in the paper's order.
-METHODS = ("mcts-vanilla", "mcts-drl", "mcts-myopic", "mcts-drl-myopic", "ppo")
-LABELS = {
-    "mcts-vanilla": "Vanilla MCTS",
-    "mcts-drl": "DRL MCTS",
-    "mcts-myopic": "Myopic MCTS",
-    "mcts-drl-myopic": "DRL-Myopic MCTS",
-    "ppo": "DRL (PPO)",
-}
-
-
-def hardest_levels(rates: pd.DataFrame, n: int = 5, column: str = "pass_rate") -> list[int]:
-    """The ``n`` levels with the lowest ``column`` (ties: the earlier level), ascending."""
-    order = rates.sort_values([column, "level"]).head(n)
-    return sorted(int(level) for level in order["level"])
-
-
-def summarise(runs: pd.DataFrame) -> pd.DataFrame:
-    """Per (agent, level): ``pass_rate``, ``moves_left_ratio``, ``goals_cleared_pct`` (means
-    over runs), ``runs``, and the fidelity columns the runs state."""
-    df = add_run_metrics(runs)
-    extras = [
-        c for c in ("fidelity", "budget_multiplier", "planning_fidelity", "iterations") if c in df
-    ]
-    out = df.groupby(["agent", "level"], sort=True).agg(
-        pass_rate=("passed", "mean"),
-        moves_left_ratio=("moves_left_ratio", "mean"),
-        goals_cleared_pct=("goals_cleared_pct", "mean"),
-        runs=("run", "size"),
-        **{c: (c, "first") for c in extras},
-    )
-    return out.reset_index()
-
-
-def to_markdown(summary: pd.DataFrame) -> str:
-    """The paper's layout: one row per method; pass rate, moves-left ratio and cleared-goal
-    percentage, one column per level each."""
-    levels = sorted(summary["level"].unique())
-    metrics = [
-        ("pass_rate", "Pass rate"),
-        ("moves_left_ratio", "Moves left ratio"),
-        ("goals_cleared_pct", "Cleared goals"),
-    ]
-    head = ["Method"] + [f"{label} L{lv}" for _, label in metrics for lv in levels]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for agent in [m for m in METHODS if m in set(summary["agent"])]:
-        mine = summary[summary["agent"] == agent].set_index("level")
-        cells = [LABELS[agent]]
-        for column, _ in metrics:
-            cells += [f"{mine.at[lv, column]:.2f}" if lv in mine.index else "" for lv in levels]
-        lines.append("| " + " | ".join(cells) + " |")
-    notes = []
-    for agent in [m for m in METHODS if m in set(summary["agent"])]:
-        row = summary[summary["agent"] == agent].iloc[0]
-        how = f"{int(row['runs'])} runs per level, game fidelity {row.get('fidelity', 'full')}"
-        if "budget_multiplier" in row:
-            how += f", move budget {row['budget_multiplier']:g} x the human limit"
-        if agent.startswith("mcts"):
-            how += (
-                f", {int(row['iterations'])} iterations per move, planning fidelity "
-                f"{row['planning_fidelity']}"
-            )
-        notes.append(f"- {LABELS[agent]}: {how}.")
-    return "\n".join([*lines, "", *notes]) + "\n"
+__all__ = ["run_table2"]
 
 
 def run_table2(
@@ -139,7 +75,7 @@ def run_table2(
     for method in methods:
         spec = AgentSpec(
             method,
-            checkpoint=checkpoint if (method == "ppo" or "drl" in method) else None,
+            checkpoint=checkpoint if AGENTS[method].needs_checkpoint else None,
             planning_fidelity=planning_fidelity,
             levels_folder=levels_folder,
             mcts={"iterations": iterations} if iterations else {},

@@ -25,8 +25,9 @@ __all__ = ["EnvSpec", "VecEnv"]
 
 @dataclass(frozen=True)
 class EnvSpec:
-    """What environment to build. ``game`` is ``"blast"`` (the real game) or ``"toy"``; a
-    ``levels_folder`` of ``level_NNN.json`` files replaces the committed ladder."""
+    """What environment to build. ``game`` names an entry of
+    :data:`~sbi_churn.agents.games.GAMES` (``"blast"``: the real game); a ``levels_folder`` of
+    ``level_NNN.json`` files replaces the committed ladder."""
 
     game: str = "blast"
     obs_mode: str = "compact"
@@ -37,19 +38,10 @@ class EnvSpec:
     def make(self, level: Any, seed: int) -> Any:
         """A Gymnasium-style environment for ``level`` (a 1-based ladder index, or for the real
         game also a ``Level`` or a level file); reset it with ``seed``."""
-        if self.game == "toy":
-            from .toy_game import ToyEnv
+        from .games import game_named
 
-            return ToyEnv(level, move_budget_multiplier=self.move_budget_multiplier)
-        from sbi_churn.env import BlastPuzzleEnv
-
-        if self.levels_folder is not None and isinstance(level, int | np.integer):
-            level = f"{self.levels_folder}/level_{int(level):03d}.json"
-        return BlastPuzzleEnv(
-            level=level,
-            obs_mode=self.obs_mode,
-            fidelity=self.fidelity,
-            move_budget_multiplier=self.move_budget_multiplier,
+        return game_named(self.game).make_env(
+            level, self.obs_mode, self.fidelity, self.move_budget_multiplier, self.levels_folder
         )
 
     def to_dict(self) -> dict:

@@ -20,8 +20,8 @@ import argparse
 
 from sbi_churn.agents.players import AgentSpec
 from sbi_churn.agents.runner import parse_levels, playtest
-from sbi_churn.agents.table2 import summarise
 
+from sbi_churn.studies.table2 import summarise
 from sbi_churn.tables import add_run_metrics
 
 

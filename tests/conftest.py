@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -10,6 +12,12 @@ try:
     from hypothesis import settings as _hypothesis_settings
 except ImportError:  # the statistics-only stack may lack hypothesis
     _hypothesis_settings = None
+
+# The toy game (toy_game.py) is importable by name here, in spawned worker processes (they
+# inherit sys.path) and in subprocesses and Ray workers (they inherit PYTHONPATH).
+_TESTS = str(Path(__file__).resolve().parent)
+sys.path.insert(0, _TESTS)
+os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [_TESTS, os.environ.get("PYTHONPATH")]))
 
 if _hypothesis_settings is not None:
     # Property tests draw the same examples on every run: CI fails for a change, not a draw.

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from sbi_churn.agents.mcts import MCTS, VARIANTS, MCTSConfig
-from sbi_churn.agents.toy_game import ToyGame
+from toy_game import TOY, ToyGame
 
 # Row 0 is the bottom. The only sure win within 2 moves: tap the colour-1 pair in column 1; the
 # 0 above it falls into row 0 and joins 0 0 0 0, which the second tap clears (goal: 4 zeros).
@@ -129,8 +129,8 @@ def test_drl_variants_sample_rollouts_from_a_ppo_policy(tmp_path):
     from sbi_churn.agents.ppo import PPOConfig, untrained_checkpoint
     from sbi_churn.agents.vec_env import EnvSpec
 
-    folder = untrained_checkpoint(tmp_path / "ppo", EnvSpec(game="toy"), 1, PPOConfig(hidden=16))
-    spec = AgentSpec("mcts-drl-myopic", checkpoint=str(folder), game="toy", mcts={"iterations": 10})
+    folder = untrained_checkpoint(tmp_path / "ppo", EnvSpec(game=TOY), 1, PPOConfig(hidden=16))
+    spec = AgentSpec("mcts-drl-myopic", checkpoint=str(folder), game=TOY, mcts={"iterations": 10})
     row = play_run(spec, level=1, seed=3)
     assert row == {**play_run(spec, level=1, seed=3), "wall_s": row["wall_s"]}
     assert row["moves_used"] >= 1

@@ -21,8 +21,8 @@ from sbi_churn.agents.icm import ICM  # noqa: E402
 from sbi_churn.agents.networks import MaskedCategorical  # noqa: E402
 from sbi_churn.agents.ppo import PPOConfig, train_ppo  # noqa: E402
 from sbi_churn.agents.ppo_losses import clipped_policy_loss, gae, value_loss  # noqa: E402
-from sbi_churn.agents.toy_game import make_toy_game, toy_observation  # noqa: E402
 from sbi_churn.agents.vec_env import EnvSpec  # noqa: E402
+from toy_game import TOY, make_toy_game, toy_observation  # noqa: E402
 
 torch.set_num_threads(1)  # tiny networks: threads only add overhead on a shared machine
 
@@ -121,7 +121,7 @@ TINY = dict(
 
 
 def test_training_writes_a_checkpoint_that_loads_with_weights_only_and_resumes(tmp_path):
-    spec = EnvSpec(game="toy", move_budget_multiplier=2.0)
+    spec = EnvSpec(game=TOY, move_budget_multiplier=2.0)
     out = tmp_path / "ckpt"
     train_ppo(PPOConfig(**TINY), spec, [1, 2], out, progress=False)
     _, state = load_checkpoint(out)  # torch.load(weights_only=True) inside
@@ -138,7 +138,7 @@ def test_training_writes_a_checkpoint_that_loads_with_weights_only_and_resumes(t
     with pytest.raises(CheckpointError, match=r"move_budget_multiplier.*--fresh"):
         train_ppo(
             PPOConfig(**{**TINY, "total_steps": 256}),
-            EnvSpec(game="toy", move_budget_multiplier=1.0),
+            EnvSpec(game=TOY, move_budget_multiplier=1.0),
             [1, 2],
             out,
             progress=False,

@@ -12,13 +12,14 @@ import pandas as pd
 import pytest
 from sbi_churn.agents.players import AgentError, AgentSpec, play_run
 from sbi_churn.agents.runner import RunStore, parse_levels, playtest, run_seed
+from toy_game import TOY
 
 from sbi_churn.tables import validate_runs
 from sbi_churn.tables.errors import SbiChurnError
 from sbi_churn.tables.io import read_runs
 
-TOY_RANDOM = AgentSpec("random", game="toy")
-TOY_MCTS = AgentSpec("mcts-myopic", game="toy", mcts={"iterations": 8})
+TOY_RANDOM = AgentSpec("random", game=TOY)
+TOY_MCTS = AgentSpec("mcts-myopic", game=TOY, mcts={"iterations": 8})
 
 
 def _comparable(df: pd.DataFrame) -> pd.DataFrame:
@@ -75,10 +76,10 @@ def test_resuming_with_other_settings_is_refused_not_mixed(tmp_path):
     playtest(TOY_MCTS, [1], 2, out, chunk_size=1, progress=False)
     playtest(TOY_RANDOM, [1], 2, out, progress=False)  # another agent in the file: fine
     before = read_runs(out)
-    more_search = AgentSpec("mcts-myopic", game="toy", mcts={"iterations": 9})
+    more_search = AgentSpec("mcts-myopic", game=TOY, mcts={"iterations": 9})
     with pytest.raises(SbiChurnError, match="mcts-myopic runs were made with iterations 8, not 9"):
         playtest(more_search, [1], 3, out, progress=False)
-    bigger_budget = AgentSpec("random", game="toy", move_budget_multiplier=4)
+    bigger_budget = AgentSpec("random", game=TOY, move_budget_multiplier=4)
     with pytest.raises(SbiChurnError, match="made with budget_multiplier 1, not 4"):
         playtest(bigger_budget, [1], 3, out, progress=False)
     pd.testing.assert_frame_equal(read_runs(out), before)
@@ -90,8 +91,8 @@ KILL_SCRIPT = """
 import sys
 from sbi_churn.agents.players import AgentSpec
 from sbi_churn.agents.runner import playtest
-playtest(AgentSpec("random", game="toy"), range(1, 61), 6, sys.argv[1], workers=1, chunk_size=2,
-         progress=False)
+playtest(AgentSpec("random", game="toy_game:TOY_GAME"), range(1, 61), 6, sys.argv[1],
+         workers=1, chunk_size=2, progress=False)
 """
 
 

@@ -8,9 +8,11 @@ import pandas as pd
 import pytest
 from sbi_churn.agents.players import AgentSpec
 from sbi_churn.agents.runner import playtest
-from sbi_churn.agents.table2 import hardest_levels, run_table2, summarise, to_markdown
+from sbi_churn.agents.table2 import run_table2
+from toy_game import TOY
 
 from sbi_churn.studies.reproduction import HARDEST_FILE
+from sbi_churn.studies.table2 import hardest_levels, summarise, to_markdown
 from sbi_churn.tables.io import read_runs
 
 
@@ -22,7 +24,7 @@ def test_hardest_levels_are_the_lowest_pass_rates():
 
 
 def test_summary_and_markdown_state_rates_and_how_runs_were_made(tmp_path):
-    spec = AgentSpec("mcts-vanilla", game="toy", mcts={"iterations": 5})
+    spec = AgentSpec("mcts-vanilla", game=TOY, mcts={"iterations": 5})
     runs = playtest(spec, [1, 2], 3, tmp_path / "r.csv", progress=False)
     summary = summarise(runs)
     assert list(summary["runs"]) == [3, 3]

@@ -83,9 +83,11 @@ def playtest(
     played. Seeds depend only on (level, agent, run), so the table does not depend on the
     number of workers or the backend.
     """
+    from sbi_churn.agents.players import AGENTS
+
     from ..tables.errors import require
 
-    if agent == "ppo" or agent.startswith("mcts-drl"):
+    if agent in AGENTS and AGENTS[agent].needs_checkpoint:
         # torch first: the agents extra brings the game too, so one install fixes both.
         require("torch", "agents", f"The {agent} player")
     require("pymunk", "game", "Playtesting")

@@ -209,7 +209,7 @@ def _figure2_summary(correlation: pd.DataFrame) -> str:
 
 
 def _table2_paper_means() -> str:
-    from ..agents.table2 import LABELS
+    from ..studies.table2 import LABELS
 
     lines = [
         "| Method | pass rate | moves-left ratio | cleared goals |",

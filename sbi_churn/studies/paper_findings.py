@@ -220,7 +220,7 @@ def findings(folds: pd.DataFrame, table2: pd.DataFrame | None = None) -> list[Fi
        (agent, feature set);
     3. Extended-MCTS-F3P has the lowest pass-rate MSE of the 12 configurations;
     4. DRL-Myopic MCTS has the highest mean AI pass rate over the hardest levels (ties on pass
-       rate count for it), from :func:`sbi_churn.agents.table2.summarise`'s table.
+       rate count for it), from :func:`sbi_churn.studies.table2.summarise`'s table.
 
     ``folds`` has ``predictor``, ``agent`` (the paper's names), ``feature_set``, ``fold``,
     ``pass_mse`` and ``churn_mse``. A finding whose configurations or table are absent is

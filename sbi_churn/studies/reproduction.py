@@ -312,7 +312,7 @@ def _table2(tables: BenchmarkTables, notes: list[str]):
             + HARDEST_COMMAND.replace("FOLDER", str(tables.folder))
         )
         return None, None
-    from ..agents.table2 import hardest_levels, summarise, to_markdown
+    from .table2 import hardest_levels, summarise, to_markdown
 
     runs = tables.hardest
     levels = sorted(int(x) for x in runs["level"].unique())

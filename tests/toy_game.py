@@ -1,4 +1,4 @@
-"""A tiny grid blast game with the :class:`sbi_churn.env.BlastGame` protocol, for tests and docs.
+"""A tiny grid blast game with the :class:`sbi_churn.env.BlastGame` protocol, for the tests.
 
 The agents (PPO, MCTS, the playtesting runner) only use the game through a small protocol:
 ``step(action) -> (reward, done, info)``, ``action_mask()``, ``legal_actions()``,
@@ -6,6 +6,10 @@ The agents (PPO, MCTS, the playtesting runner) only use the game through a small
 ``move_budget``, ``goals_required``, ``goals_cleared`` and ``run_record()``. This module
 implements that protocol on a small grid without physics, so the generic parts are testable in
 milliseconds and independently of the real game.
+
+Tests play it as ``AgentSpec(..., game=TOY)`` (:data:`TOY`, the name of :data:`TOY_GAME`, which
+:func:`sbi_churn.agents.games.game_named` imports; ``conftest.py`` puts this folder on
+``sys.path``, and spawned workers inherit it).
 
 Rules
     A board of ``(rows, cols)`` cells, each holding a colour ``0..n_colours-1``; row 0 is the
@@ -26,10 +30,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from sbi_churn.agents.games import Game
+from sbi_churn.agents.mcts import uniform_rollout_policy
 
 __all__ = [
     "GRID",
     "N_ACTIONS",
+    "TOY",
+    "TOY_GAME",
     "ToyEnv",
     "ToyGame",
     "ToySnapshot",
@@ -265,3 +273,19 @@ class ToyEnv:
 
     def action_masks(self) -> np.ndarray:
         return self.game.action_mask()
+
+
+def _check_levels(levels: list[int], levels_folder: str | None) -> None:
+    """Every positive level exists in the toy 'ladder'."""
+
+
+#: The toy game as the agents use it (its baseline players both play uniformly random taps).
+TOY_GAME = Game(
+    make=lambda level, seed, multiplier, fidelity, folder: make_toy_game(level, seed, multiplier),
+    observe=lambda game, obs_mode: toy_observation(game),
+    make_env=lambda level, obs_mode, fidelity, multiplier, folder: ToyEnv(level, multiplier),
+    check_levels=_check_levels,
+    baseline_policy=lambda name: uniform_rollout_policy,
+)
+#: Its name for ``AgentSpec(game=...)`` and ``EnvSpec(game=...)``.
+TOY = "toy_game:TOY_GAME"
