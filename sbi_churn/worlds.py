@@ -357,16 +357,12 @@ def simulate_world(settings: WorldSettings, seed: int) -> World:
             "WorldSettings.n_players or lower its hazards"
         )
     info = info.iloc[:reached].copy()
-    if reached < n:
-        settings_used = replace(settings, n_levels=reached)
-    else:
-        settings_used = settings
+    n_released = replace(settings, n_levels=reached).n_released
     runs = simulate_runs(settings, info, seed)
     for name, (threshold, _, _) in _agents(settings).items():
         strength = settings.ai_slope * (threshold - info["difficulty"]) + info["ai_level_noise"]
         info[f"{name}_pass_probability"] = special.expit(strength)
     truth = info.merge(cohort, on="level", how="left")
-    n_released = settings_used.n_released
     truth["released"] = truth["level"] <= n_released
     human = validate_human(
         cohort[["level", "pass_rate", "churn_rate", "players"]], source="simulated world human"

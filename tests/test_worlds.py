@@ -124,6 +124,16 @@ def test_rates_have_the_target_magnitudes(worlds):
     assert spikes["churn_rate"].mean() > 2 * calm["churn_rate"].median()
 
 
+def test_a_cohort_that_dies_out_ends_the_sequence():
+    settings = _switched_off(n_levels=50, n_players=30, background_hazard=0.5, ppo_runs=5)
+    world = simulate_world(settings, 0)
+    assert 2 <= world.n_levels < 50
+    assert world.runs["level"].max() == world.n_levels == len(world.human) == len(world.truth)
+    assert 1 <= world.n_released < world.n_levels
+    with pytest.raises(ValueError, match="n_players"):
+        simulate_world(_switched_off(n_players=1, background_hazard=0.999, ppo_runs=5), 0)
+
+
 def test_background_hazard_alone_matches_its_closed_form():
     """A level nobody can fail, only the background hazard: churn ``h`` and ``N (1-h)^(l-1)``
     players at level ``l``; tolerances are binomial standard errors."""
