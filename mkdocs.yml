@@ -41,6 +41,7 @@ nav:
       - The features: concepts/features.md
       - The three predictors: concepts/predictors.md
       - What the intervals mean: concepts/intervals.md
+      - Misspecified test worlds: concepts/worlds.md
   - How-to:
       - Bring your own telemetry and AI runs: howto/own-data.md
       - Fit from a script: howto/fit-script.md
