@@ -10,6 +10,8 @@ Pareto-k):
 =================  ==========  ==================================================
 check              warns when  what it means
 =================  ==========  ==================================================
+chain moved        all draws   that chain's warm-up failed: its draws are no sample
+                   the same
 R-hat              > 1.01      chains disagree: the sampler has not converged
 bulk ESS           < 400       too few effectively independent draws for means
 tail ESS           < 400       too few for the interval ends (5 %, 95 %)
@@ -29,7 +31,7 @@ import pandas as pd
 
 from . import arviz_compat as azc
 
-__all__ = ["LOO_MIN_DRAWS", "THRESHOLDS", "DiagnosticsReport", "diagnose"]
+__all__ = ["LOO_MIN_DRAWS", "THRESHOLDS", "DiagnosticsReport", "diagnose", "stuck_chains"]
 
 #: Fewest posterior draws (chains x draws) for PSIS-LOO: with fewer, the Pareto tail of the
 #: importance weights has under 5 draws (ArviZ 1.x refuses it; ArviZ 0.x fits it regardless).
@@ -52,6 +54,8 @@ class DiagnosticsReport:
         Divergent transitions per chain, ``(n_chains,)``; ``None`` if not recorded.
     bfmi:
         E-BFMI per chain, ``(n_chains,)``; ``None`` if energies were not recorded.
+    stuck_chains:
+        Chains whose every draw of every checked variable is the same (0-based).
     loo:
         Observed site (or ``a+b`` for the joint, whole-level LOO) -> LOO result.
     warnings:
@@ -65,6 +69,7 @@ class DiagnosticsReport:
     n_draws: int
     divergences: np.ndarray | None
     bfmi: np.ndarray | None
+    stuck_chains: list[int] = field(default_factory=list)
     loo: dict[str, azc.LooResult] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
@@ -181,7 +186,8 @@ def diagnose(obj: Any, var_names: list[str] | None = None) -> DiagnosticsReport:
                 loo[joint.var_name] = joint
             except ValueError:  # sites over different observations: no joint LOO
                 pass
-    report = DiagnosticsReport(table, n_chains, n_draws, divergences, bfmi, loo)
+    stuck = stuck_chains(post, var_names) if n_draws > 1 else []
+    report = DiagnosticsReport(table, n_chains, n_draws, divergences, bfmi, stuck, loo)
     report.warnings = _warnings(report)
     if divergences is None:
         report.notes.append(
@@ -201,6 +207,46 @@ def diagnose(obj: Any, var_names: list[str] | None = None) -> DiagnosticsReport:
     elif not loo:
         report.notes.append("PSIS-LOO: the posterior has no log_likelihood group.")
     return report
+
+
+def stuck_chains(posterior: Any, var_names: list[str] | None = None) -> list[int]:
+    """Chains (0-based) in which every draw of every variable equals the chain's first draw.
+
+    ``posterior`` is the posterior group (an xarray Dataset or DataTree node with ``chain`` and
+    ``draw`` dimensions) or a mapping of arrays ``(n_chains, n_draws, ...)``. Such a chain
+    never accepted a move after warm-up, typically because its step size collapsed.
+    """
+    names = list(var_names) if var_names else list(_variables(posterior))
+    moved = None
+    for name in names:
+        values = _chain_draw_array(posterior[name])
+        flat = values.reshape(values.shape[0], values.shape[1], -1)
+        varies = np.any(flat != flat[:, :1], axis=(1, 2))
+        moved = varies if moved is None else moved | varies
+    return [] if moved is None else [int(c) for c in np.flatnonzero(~moved)]
+
+
+def _variables(posterior: Any):
+    return posterior.data_vars if hasattr(posterior, "data_vars") else posterior.keys()
+
+
+def _chain_draw_array(values: Any) -> np.ndarray:
+    if hasattr(values, "transpose") and hasattr(values, "dims"):
+        values = values.transpose("chain", "draw", ...).values
+    return np.asarray(values)
+
+
+def stuck_chain_message(chains: list[int], n_chains: int) -> str:
+    """Plain words for chains that did not move, e.g. ``chain 2 of 0-3 did not move: ...``."""
+    one = len(chains) == 1
+    who, its = ("chain", "its") if one else ("chains", "their")
+    return (
+        f"{who} {', '.join(str(c) for c in chains)} of 0-{n_chains - 1} did not move: all "
+        f"{its} draws are the same, so {its} warm-up failed (the step size collapsed) and "
+        f"{its} draws are not a sample of the posterior; the R-hat and ESS figures follow "
+        "from it. Refit with another --seed; if it happens again, the sampler's start lies "
+        "in a region of the posterior it cannot leave."
+    )
 
 
 def _worst(bad: pd.DataFrame, column: str, largest: bool, show: int = 6) -> str:
@@ -226,6 +272,9 @@ def _worst(bad: pd.DataFrame, column: str, largest: bool, show: int = 6) -> str:
 def _warnings(report: DiagnosticsReport) -> list[str]:
     t, out = report.parameters, []
     total = report.n_chains * report.n_draws
+    if report.stuck_chains:
+        message = stuck_chain_message(report.stuck_chains, report.n_chains)
+        out.append(message[0].upper() + message[1:])
     bad = t[t["r_hat"] > THRESHOLDS["r_hat"]]
     if len(bad):
         out.append(

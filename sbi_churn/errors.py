@@ -5,11 +5,17 @@ Every message is one line, written for a person: what was wrong, where, and what
 
 from __future__ import annotations
 
-__all__ = ["MissingExtraError", "NotFittedError", "SbiChurnError", "TableError"]
+__all__ = ["MissingExtraError", "NotFittedError", "SbiChurnError", "SbiChurnWarning", "TableError"]
 
 
 class SbiChurnError(Exception):
     """Base class of every error this package raises on purpose."""
+
+
+class SbiChurnWarning(UserWarning):
+    """Base class of the package's warnings: a result is usable, but a person should know
+    what was done to get it (a feature left out, a chain rerun). The CLI prints each as one
+    ``Warning:`` line."""
 
 
 class TableError(SbiChurnError, ValueError):

@@ -38,8 +38,8 @@ def test_baseline_recovers_a_noiseless_linear_truth_on_unseen_levels():
 def test_baseline_coefficients_are_those_of_standardised_features():
     features, human = linear_truth()
     model = BaselinePredictor().fit(features, human)
-    scaler, regression = model.pass_model_[0], model.pass_model_[1]
-    np.testing.assert_allclose(regression.coef_ / scaler.scale_, [0.05, -0.01, 0.8], atol=1e-10)
+    scale = model.design_.scale_
+    np.testing.assert_allclose(model.pass_model_.coef_ / scale, [0.05, -0.01, 0.8], atol=1e-10)
 
 
 def test_baseline_clips_rates_to_the_unit_interval_unless_told_not_to():

@@ -9,10 +9,11 @@ to :data:`SUBCOMMANDS`.
 from __future__ import annotations
 
 import importlib
+import warnings
 
 import click
 
-from ..errors import SbiChurnError
+from ..errors import SbiChurnError, SbiChurnWarning
 
 __all__ = ["SUBCOMMANDS", "main"]
 
@@ -66,10 +67,20 @@ class _LazyGroup(click.Group):
 
     def invoke(self, ctx: click.Context):
         try:
-            return super().invoke(ctx)
+            with warnings.catch_warnings():
+                warnings.showwarning = _show_warning
+                return super().invoke(ctx)
         except SbiChurnError as exc:
             # Errors meant for people: one line, no traceback.
             raise click.ClickException(str(exc)) from None
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """The package's own warnings as one ``Warning:`` line on stderr, others as Python would."""
+    if issubclass(category, SbiChurnWarning):
+        click.echo(f"Warning: {message}", err=True)
+    else:
+        click.echo(warnings.formatwarning(message, category, filename, lineno, line), err=True)
 
 
 def _version() -> str:

@@ -11,6 +11,11 @@ on every level before it (who is still playing), so
 Predictors follow scikit-learn's contract: ``__init__`` only stores parameters, ``fit`` returns
 ``self``, learned state ends in ``_``, inputs are validated once here at the boundary, and
 ``predict`` before ``fit`` raises :class:`~sbi_churn.errors.NotFittedError`.
+
+Every predictor sees the same design matrix: ``fit`` fits a
+:class:`~sbi_churn.predictors.design.ReleasedDesign` on the released levels (``design_``: which
+features are kept, their standardisation), and ``predict`` adds an ``extrapolated`` column that
+names, per level, the kept features outside the released levels' range.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import pandas as pd
 
 from ..errors import NotFittedError, TableError
 from ..tables import validate_features, validate_human
+from .design import ReleasedDesign
 
 __all__ = ["RatePredictor", "check_fit_inputs", "check_predict_inputs"]
 
@@ -73,14 +79,16 @@ class RatePredictor:
     """Base class: predicts per-level ``pass_rate`` and ``churn_rate`` from features.
 
     Subclasses implement ``_fit(features, human)`` and ``_predict(features)``; both receive
-    validated tables indexed by level. ``_predict`` returns a DataFrame indexed by level with
-    at least ``pass_rate`` and ``churn_rate``.
+    validated tables indexed by level (every input column: covariates come from
+    ``self.design_.transform``). ``_predict`` returns a DataFrame indexed by level with at least
+    ``pass_rate`` and ``churn_rate``.
     """
 
     def fit(self, features: pd.DataFrame, human: pd.DataFrame) -> RatePredictor:
         """Fit on a level sequence's features and the Human table of its released levels."""
         features, human = check_fit_inputs(features, human)
         self.feature_names_in_ = np.asarray(features.columns, dtype=object)
+        self.design_ = ReleasedDesign().fit(features, human.index)
         self._fit(features, human)
         return self
 
@@ -96,7 +104,11 @@ class RatePredictor:
                 column=missing[0],
                 expected="the feature columns " + ", ".join(map(str, self.feature_names_in_)),
             )
-        return self._predict(features[list(self.feature_names_in_)], **kwargs)
+        features = features[list(self.feature_names_in_)]
+        out = self._predict(features, **kwargs)
+        table = out[0] if isinstance(out, tuple) else out
+        table["extrapolated"] = self.design_.extrapolated(features.to_numpy(dtype=float))
+        return out
 
     def _check_fitted(self) -> None:
         if not hasattr(self, "feature_names_in_"):

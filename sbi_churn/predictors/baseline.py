@@ -6,8 +6,10 @@ regressions on the standardised features of a level,
     pass_rate_l  = a_p + sum_j w_pj * (x_lj - mean_j) / sd_j
     churn_rate_l = a_c + sum_j w_cj * (x_lj - mean_j) / sd_j,
 
-fitted on the levels with telemetry (mean and sd over those levels too). scikit-learn does the
-work (``StandardScaler`` then ``LinearRegression``, or ``Ridge`` when ``alpha > 0``).
+fitted on the levels with telemetry (mean and sd over those levels too: the shared
+:class:`~sbi_churn.predictors.design.ReleasedDesign`, which also leaves out features that barely
+vary on those levels). scikit-learn's ``LinearRegression`` (or ``Ridge`` when ``alpha > 0``)
+does the regression.
 """
 
 from __future__ import annotations
@@ -15,8 +17,6 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 from sklearn.linear_model import LinearRegression, Ridge
-from sklearn.pipeline import Pipeline, make_pipeline
-from sklearn.preprocessing import StandardScaler
 
 from .base import RatePredictor
 
@@ -38,29 +38,28 @@ class BaselinePredictor(RatePredictor):
     Attributes
     ----------
     pass_model_, churn_model_:
-        The fitted scikit-learn pipelines.
+        The fitted scikit-learn regressions on ``design_.transform`` of the features.
     """
 
     def __init__(self, alpha: float = 0.0, clip: bool = True) -> None:
         self.alpha = alpha
         self.clip = clip
 
-    def _make_model(self) -> Pipeline:
-        regression = LinearRegression() if self.alpha == 0 else Ridge(alpha=self.alpha)
-        return make_pipeline(StandardScaler(), regression)
+    def _make_model(self) -> LinearRegression | Ridge:
+        return LinearRegression() if self.alpha == 0 else Ridge(alpha=self.alpha)
 
     def _fit(self, features: pd.DataFrame, human: pd.DataFrame) -> None:
-        x = features.loc[human.index].to_numpy(dtype=float)
+        x = self.design_.transform(features.loc[human.index].to_numpy(dtype=float))
         self.pass_model_ = self._make_model().fit(x, human["pass_rate"].to_numpy())
         self.churn_model_ = self._make_model().fit(x, human["churn_rate"].to_numpy())
 
     def predict_pass_rate(self, features: pd.DataFrame, clip: bool | None = None) -> np.ndarray:
         """Raw pass-rate predictions ``(n_levels,)`` for validated features indexed by level."""
-        values = self.pass_model_.predict(features.to_numpy(dtype=float))
+        values = self.pass_model_.predict(self.design_.transform(features.to_numpy(dtype=float)))
         return np.clip(values, 0, 1) if (self.clip if clip is None else clip) else values
 
     def _predict(self, features: pd.DataFrame) -> pd.DataFrame:
-        x = features.to_numpy(dtype=float)
+        x = self.design_.transform(features.to_numpy(dtype=float))
         pass_rate = self.pass_model_.predict(x)
         churn_rate = self.churn_model_.predict(x)
         if self.clip:

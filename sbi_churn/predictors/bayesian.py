@@ -13,12 +13,13 @@ Fitted state (scikit-learn style, trailing underscore):
     operations on the device-sharded originals would each compile a program);
 ``samples_``
     dict of posterior draws, chains flattened, each ``(n_chains * n_draws, ...)``;
-``feature_mean_``, ``feature_scale_``
-    the standardisation of the features, from the fitted sequence;
+``design_``
+    the features kept and their standardisation, from the released levels
+    (:class:`~sbi_churn.predictors.design.ReleasedDesign`, shared with the other predictors);
 ``features_fit_``
     the fitted sequence's raw features ``(L, F)``, to recognise its levels in ``predict``;
 ``coefficient_names_``
-    what each entry of ``difficulty_coef`` multiplies: the feature names, then
+    what each entry of ``difficulty_coef`` multiplies: the kept feature names, then
     ``"level position"`` with ``position_trend``;
 ``observed_levels_``, ``observed_``
     levels with telemetry and their Human rows (``pass_rate``, ``churn_rate``, ``players``);
@@ -39,22 +40,32 @@ rates (likelihood noise included); the mean-field rates are the ``*_latent`` col
 from __future__ import annotations
 
 import os
+import warnings
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from ..errors import SbiChurnError, TableError
+from ..errors import SbiChurnError, SbiChurnWarning, TableError
 from .base import RatePredictor
 from .bayes_predictive import PredictiveMixin
 
 __all__ = [
     "BayesianPopulationPredictor",
+    "StuckChainWarning",
     "check_residual_centre",
     "check_scale_precision",
     "choose_chain_method",
     "reclaim_compiled_code",
 ]
+
+
+# Sampler statistics kept per draw; energy gives the E-BFMI.
+_EXTRA_FIELDS = ("diverging", "num_steps", "energy")
+
+
+class StuckChainWarning(SbiChurnWarning):
+    """A NUTS chain did not move after warm-up and was rerun."""
 
 
 def reclaim_compiled_code(fraction: float = 0.5) -> bool:
@@ -215,17 +226,15 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
     def _fit(self, features: pd.DataFrame, human: pd.DataFrame) -> None:
         import jax
         from numpyro.infer import MCMC, NUTS, init_to_median
+        from numpyro.infer.mcmc import MCMC as RealMCMC  # the class itself, even when replayed
 
         from ..population.bayes_model import SCALE_PRECISION, ResidualCentre, population_model
 
         reclaim_compiled_code()  # the earlier fits' programs, before this one adds its own
         method = choose_chain_method(self.num_chains, self.chain_method)
         raw = features.to_numpy(dtype=float)
-        self.feature_mean_ = raw.mean(axis=0)
-        scale = raw.std(axis=0)
-        self.feature_scale_ = np.where(scale > 0, scale, 1.0)
         self.features_fit_ = raw
-        self.coefficient_names_ = [str(f) for f in features.columns]
+        self.coefficient_names_ = list(self.design_.kept_names_)
         if self.position_trend:
             self.coefficient_names_.append("level position")
         self.observed_ = _check_rates(human)
@@ -289,15 +298,58 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         self.residual_centre_ = centre
         self.mcmc_ = sampler(self.num_warmup, self.num_samples, self.num_chains, method)
         self.mcmc_.run(
-            jax.random.PRNGKey(self.seed),
-            extra_fields=("diverging", "num_steps", "energy"),  # energy: E-BFMI
-            **self.model_kwargs_,
+            jax.random.PRNGKey(self.seed), extra_fields=_EXTRA_FIELDS, **self.model_kwargs_
         )
         self.chain_method_ = method
         self.draws_ = _to_host(self.mcmc_.get_samples(group_by_chain=True))
         self.sample_stats_ = _to_host(self.mcmc_.get_extra_fields(group_by_chain=True))
+        self.rerun_chains_, self.stuck_chains_ = [], []
+        if isinstance(self.mcmc_, RealMCMC):  # not when a stored fit is replayed
+            self._rerun_stuck_chains(
+                lambda: sampler(self.num_warmup, self.num_samples, 1, "sequential")
+            )
         self.samples_ = {k: v.reshape(-1, *v.shape[2:]) for k, v in self.draws_.items()}
         self._complete_latent_rates(raw)
+
+    def _rerun_stuck_chains(self, one_chain) -> None:
+        """Rerun, once each, the chains that did not move, from a new start.
+
+        A chain whose every kept draw is the same had its step size collapse in warm-up (its
+        start lay where the sampler could not move), so it is no sample. It is sampled again
+        as one chain with its own new key (so a new prior-median start), and its draws and
+        statistics replace the old ones. ``rerun_chains_`` lists the chains rerun,
+        ``stuck_chains_`` those still stuck after it (the diagnostics name them).
+        """
+        import jax
+
+        from ..diagnostics import stuck_chain_message, stuck_chains
+        from ..population.bayes_model import GLOBAL_SITES
+
+        globals_ = {k: self.draws_[k] for k in GLOBAL_SITES}
+        stuck = stuck_chains(globals_) if self.num_samples > 1 else []
+        if not stuck:
+            return
+        n = self.num_chains
+        for chain in stuck:
+            rerun = one_chain()
+            key = jax.random.fold_in(jax.random.PRNGKey(self.seed), 1 + chain)
+            rerun.run(key, extra_fields=_EXTRA_FIELDS, **self.model_kwargs_)
+            draws = _to_host(rerun.get_samples(group_by_chain=True))
+            stats = _to_host(rerun.get_extra_fields(group_by_chain=True))
+            for store, new in ((self.draws_, draws), (self.sample_stats_, stats)):
+                for name, values in new.items():
+                    store[name][chain] = values[0]
+        self.rerun_chains_ = stuck
+        self.stuck_chains_ = stuck_chains({k: self.draws_[k] for k in GLOBAL_SITES})
+        moved = [c for c in stuck if c not in self.stuck_chains_]
+        message = stuck_chain_message(stuck, n).split(": all")[0]
+        outcome = (
+            "it was rerun once from a new start and moved"
+            if not self.stuck_chains_
+            else f"rerun once from a new start, chain(s) {self.stuck_chains_} still did not move"
+            + (f" (chain(s) {moved} did)" if moved else "")
+        )
+        warnings.warn(f"{message} (its warm-up failed); {outcome}", StuckChainWarning, stacklevel=4)
 
     def _complete_latent_rates(self, raw: np.ndarray) -> None:
         """Mean-field rates of every fitted level, where sampling stopped at the last observed.
@@ -334,7 +386,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
 
     def _standardise(self, raw: np.ndarray) -> np.ndarray:
         """Standardised covariates ``(L, F)`` of a sequence, ``(L, F + 1)`` with the position."""
-        x = (raw - self.feature_mean_) / self.feature_scale_
+        x = self.design_.transform(raw)
         if not self.position_trend:
             return x
         fitted = np.arange(1, len(self.features_fit_) + 1)
@@ -448,7 +500,7 @@ def _to_host(arrays: dict) -> dict[str, np.ndarray]:
     """Device arrays to numpy in one transfer."""
     import jax
 
-    return {k: np.asarray(v) for k, v in jax.device_get(dict(arrays)).items()}
+    return {k: np.array(v) for k, v in jax.device_get(dict(arrays)).items()}  # writable copies
 
 
 def _check_rates(human: pd.DataFrame) -> pd.DataFrame:
