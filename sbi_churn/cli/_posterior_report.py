@@ -10,6 +10,7 @@ import pandas as pd
 from ..io import write_table
 
 __all__ = [
+    "design_notes",
     "model_parameters",
     "write_diagnostics",
     "write_plots",
@@ -35,6 +36,33 @@ def residual_coordinates(predictor: Any) -> str:
         return "observed residuals pilot-centred"
     pilot = " (from a pilot run)" if predictor.scale_precision == "pilot" else ""
     return f"residual scale kappa_0 {predictor.scale_precision_:.4g}{pilot}"
+
+
+def design_notes(predictor: Any, predictions: pd.DataFrame) -> list[str]:
+    """Report lines naming the features left out of the fit and the levels extrapolated.
+
+    ``predictions`` is the predictor's ``predict`` output (its ``extrapolated`` column names,
+    per level, the features outside the released levels' range); no lines when neither.
+    """
+    from ..predictors.design import EXTRAPOLATION_MARGIN
+
+    lines = []
+    dropped = predictor.design_.dropped_
+    if dropped:
+        names = ", ".join(f"`{name}`" for name in dropped)
+        lines.append(
+            f"Left out of the fit: {names}: too few released levels differ from the most "
+            "common value for the data to say what the feature does."
+        )
+    flagged = predictions.loc[predictions["extrapolated"] != "", "extrapolated"]
+    if len(flagged):
+        listed = "; ".join(f"{level} ({names})" for level, names in flagged.items())
+        lines.append(
+            f"Extrapolated: {len(flagged)} level(s) have a feature outside the released levels' "
+            f"range (widened by {EXTRAPOLATION_MARGIN:.0%} of its width on each side), so their "
+            f"predictions rest on the model beyond what the fit saw: {listed}."
+        )
+    return [line for item in lines for line in ("", item)]
 
 
 def write_predictions(

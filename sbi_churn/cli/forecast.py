@@ -113,6 +113,7 @@ def forecast(
     from ..plots.forecast import plot_forecast
     from ..predictors.bayesian import BayesianPopulationPredictor
     from ._posterior_report import (
+        design_notes,
         model_parameters,
         residual_coordinates,
         write_diagnostics,
@@ -196,6 +197,7 @@ def forecast(
             f"difficulty trend in level position {'on' if position_trend else 'off'}; "
             f"{residual_coordinates(result.bayesian)}; "
             f"{interval:.0%} credible intervals. Wall time {wall:.0f} s.",
+            *design_notes(result.bayesian, result.predictions),
             "",
             "![forecast](forecast.png)",
             "",
