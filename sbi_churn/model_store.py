@@ -4,7 +4,8 @@ A fitted :class:`~sbi_churn.predictors.bayesian.BayesianPopulationPredictor` is 
 folder as four files, each in an open format:
 
 ``model.json``
-    format version, predictor class and constructor parameters, feature names, chains;
+    format version, predictor class and constructor parameters, feature names, chains, and
+    the sha256 of ``posterior.nc`` (written last);
 ``features.csv``
     the fitted sequence's Features table (level + one column per feature);
 ``human.csv``
@@ -12,6 +13,13 @@ folder as four files, each in an open format:
 ``posterior.nc``
     the ArviZ object of :func:`predictor_to_arviz` (netCDF-4): posterior draws of every site
     by chain, sample stats, posterior predictive, observed data, pointwise log-likelihood.
+
+:func:`save_model` writes the folder as a whole (:func:`atomic_folder`): into a temporary
+sibling folder, renamed into place when complete, under a lock that refuses a second writer;
+so a reader sees the previous fit or the new one, never a mix, and a writer that dies leaves
+the previous fit in place. :func:`load_model` checks every file it reads (JSON, format, keys,
+checksum, netCDF, tables against the posterior's levels and features) and names in one line
+what is wrong. Formats: 2 (this one); 1 (before the checksum) still loads, unchecksummed.
 
 :func:`load_model` rebuilds the predictor *without refitting*: it runs the predictor's own
 ``fit`` on the stored tables with NumPyro's ``MCMC`` replaced, for that call only, by a
@@ -34,7 +42,12 @@ levels with telemetry, ``feature`` the feature names):
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
+import secrets
+import shutil
+from collections.abc import Iterable, Iterator
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
@@ -47,9 +60,22 @@ from . import arviz_compat as azc
 from .errors import SbiChurnError
 from .io import read_features, read_human, write_table
 
-__all__ = ["FORMAT_VERSION", "MODEL_FILES", "load_model", "predictor_to_arviz", "save_model"]
+__all__ = [
+    "FORMAT_VERSION",
+    "MODEL_FILES",
+    "READABLE_FORMATS",
+    "atomic_folder",
+    "load_model",
+    "predictor_to_arviz",
+    "save_model",
+    "write_model_files",
+]
 
-FORMAT_VERSION = 1
+#: Format written: 2 adds ``posterior_sha256`` to ``model.json``.
+FORMAT_VERSION = 2
+#: Formats read. Format 1 folders (no checksum) still load, with every other check, so a
+#: long fit stored by an earlier version need not be redone.
+READABLE_FORMATS = (1, 2)
 MODEL_FILES = ("model.json", "features.csv", "human.csv", "posterior.nc")
 _LEVEL_SITES = ("difficulty_eps", "difficulty", "pass_rate_latent", "churn_rate_latent")
 # ArviZ's names for NumPyro's extra fields, back to NumPyro's.
@@ -104,33 +130,274 @@ def predictor_to_arviz(predictor: Any) -> Any:
     )
 
 
-def save_model(predictor: Any, directory: str | Path, *, arviz_obj: Any = None) -> Path:
-    """Store a fitted predictor in ``directory`` (see the module docstring); returns it.
+def write_model_files(predictor: Any, folder: str | Path, *, arviz_obj: Any = None) -> Path:
+    """Write the four files of a stored fit into ``folder`` as it is, not atomically.
 
-    ``arviz_obj`` is written as ``posterior.nc``; by default :func:`predictor_to_arviz`.
+    Meant for a folder no reader sees yet, such as the one :func:`atomic_folder` yields;
+    :func:`save_model` is the safe way to store a fit. ``model.json`` is written last and
+    records the sha256 of ``posterior.nc``.
     """
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
     if arviz_obj is None:
         arviz_obj = predictor_to_arviz(predictor)
     names = [str(f) for f in predictor.feature_names_in_]
     features = pd.DataFrame(predictor.features_fit_, columns=names)
     features.insert(0, "level", np.arange(1, len(features) + 1))
-    write_table(features, directory / "features.csv")
+    write_table(features, folder / "features.csv")
     human = predictor.observed_.reset_index()
     if "players" in human:
         human["players"] = human["players"].round().astype(int)
-    write_table(human, directory / "human.csv")
-    azc.save(arviz_obj, directory / "posterior.nc")
+    write_table(human, folder / "human.csv")
+    azc.save(arviz_obj, folder / "posterior.nc")
     meta = {
         "format": FORMAT_VERSION,
         "class": f"{type(predictor).__module__}.{type(predictor).__qualname__}",
         "params": _stored_params(predictor),
         "feature_names": names,
         "num_chains": int(predictor.mcmc_.num_chains),
+        "posterior_sha256": _sha256(folder / "posterior.nc"),
     }
-    (directory / "model.json").write_text(json.dumps(meta, indent=2) + "\n")
-    return directory
+    (folder / "model.json").write_text(json.dumps(meta, indent=2) + "\n")
+    return folder
+
+
+def save_model(predictor: Any, directory: str | Path, *, arviz_obj: Any = None) -> Path:
+    """Store a fitted predictor in ``directory`` (see the module docstring); returns it.
+
+    ``arviz_obj`` is written as ``posterior.nc``; by default :func:`predictor_to_arviz`.
+    The folder is replaced as a whole (:func:`atomic_folder`): readers see the previous fit
+    or the new one, never a mix, and a second writer at the same time is refused. Other
+    files already in ``directory`` are kept.
+    """
+    with atomic_folder(directory, owned=MODEL_FILES) as work:
+        write_model_files(predictor, work, arviz_obj=arviz_obj)
+    return Path(directory)
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+@contextmanager
+def atomic_folder(directory: str | Path, *, owned: Iterable[str] = ()) -> Iterator[Path]:
+    """Write ``directory`` as a whole: yields an empty temporary folder to write into.
+
+    On entry, takes a lock beside the folder (``.<name>.lock``), refusing with a one-line
+    :class:`~sbi_churn.errors.SbiChurnError` when another process holds it, and makes the
+    sibling ``.<name>.tmp-<pid>-<random>``. On a clean exit, the entries of an existing
+    ``directory`` that the new folder lacks are carried over (hard links, else copies),
+    except the names in ``owned`` (the writer's own outputs: an old copy it did not write
+    this time belongs to an older run); then the old folder is moved aside, the new one
+    renamed into place and the old one deleted. If the block raises, the temporary folder is
+    deleted and ``directory`` is left as it was.
+
+    An existing ``directory`` must be empty or hold a stored fit (``model.json``): replacing
+    any other folder could move files that are not ours.
+    """
+    target = Path(directory).resolve()
+    parent = target.parent
+    if target.exists() and not target.is_dir():
+        raise SbiChurnError(f"{directory}: is a file, not a folder; give a folder to write to")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SbiChurnError(f"{parent}: cannot create the folder ({exc.strerror})") from exc
+    with _FolderLock(target, shown=directory):
+        _recover_stale_siblings(target)
+        _check_replaceable(target, shown=directory)
+        work = parent / f".{target.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}"
+        try:
+            work.mkdir()
+        except OSError as exc:
+            raise SbiChurnError(
+                f"{parent}: cannot write a temporary folder beside {target.name} "
+                f"({exc.strerror}); the folder's parent must be writable"
+            ) from exc
+        try:
+            yield work
+            if target.is_dir():
+                _carry_over(target, work, skip=set(owned))
+            _sync_tree(work)
+            _swap_in(work, target)
+        except BaseException:
+            shutil.rmtree(work, ignore_errors=True)
+            raise
+
+
+def _check_replaceable(target: Path, *, shown: Any) -> None:
+    if not target.is_dir():
+        return
+    cwd = Path.cwd().resolve()
+    if cwd == target or target in cwd.parents:
+        raise SbiChurnError(
+            f"{shown}: is the current folder (or holds it), and writing a fit replaces the "
+            "folder as a whole; run from outside it, or give another output folder"
+        )
+    if any(target.iterdir()) and not (target / "model.json").is_file():
+        raise SbiChurnError(
+            f"{shown}: is not empty and holds no stored fit (no model.json); a fit replaces "
+            "its output folder as a whole, so give a new or empty folder, or a previous fit's"
+        )
+
+
+def _sibling_prefixes(target: Path) -> tuple[str, str]:
+    return f".{target.name}.tmp-", f".{target.name}.old-"
+
+
+def _recover_stale_siblings(target: Path) -> None:
+    """Tidy after a writer that died (called under the lock, so no writer is live).
+
+    Temporary folders are deleted. A folder moved aside (``.<name>.old-*``) while ``<name>``
+    is missing is the previous fit of a writer killed between its two renames: it is put
+    back, so a failure of this write leaves it in place too.
+    """
+    tmp_prefix, old_prefix = _sibling_prefixes(target)
+    old = []
+    for entry in target.parent.iterdir():
+        if entry.name.startswith(tmp_prefix):
+            shutil.rmtree(entry, ignore_errors=True)
+        elif entry.name.startswith(old_prefix):
+            old.append(entry)
+    old.sort(key=lambda p: p.stat().st_mtime)
+    if old and not target.exists():
+        os.rename(old.pop(), target)
+    for entry in old:
+        shutil.rmtree(entry, ignore_errors=True)
+
+
+def _carry_over(old: Path, new: Path, *, skip: set[str]) -> None:
+    """Link (or copy) into ``new`` each entry of ``old`` it lacks, except names in ``skip``."""
+    for entry in old.iterdir():
+        if entry.name in skip or os.path.lexists(new / entry.name):
+            continue
+        _link_tree(entry, new / entry.name)
+
+
+def _link_tree(src: Path, dst: Path) -> None:
+    if src.is_symlink():
+        os.symlink(os.readlink(src), dst)
+    elif src.is_dir():
+        dst.mkdir()
+        shutil.copystat(src, dst)
+        for entry in src.iterdir():
+            _link_tree(entry, dst / entry.name)
+    else:
+        try:
+            # A hard link costs no copy, and the old folder stays untouched until the swap.
+            os.link(src, dst)
+        except OSError:
+            shutil.copy2(src, dst)
+
+
+def _sync_tree(folder: Path) -> None:
+    """fsync every file and folder under ``folder``, so a power cut after the rename cannot
+    leave the new names pointing at empty files (best effort where the OS refuses)."""
+    for root, _, files in os.walk(folder):
+        for name in [*files, "."]:
+            path = os.path.join(root, name)
+            if not os.path.islink(path):
+                _fsync(path)
+
+
+def _swap_in(work: Path, target: Path) -> None:
+    if not target.exists():
+        os.rename(work, target)
+    else:
+        # No portable atomic exchange of two folders: between these two renames ``target`` is
+        # briefly missing, and a writer killed there leaves the old fit in ``.<name>.old-*``,
+        # which the next writer puts back (_recover_stale_siblings).
+        aside = (
+            target.parent / f"{_sibling_prefixes(target)[1]}{os.getpid()}-{secrets.token_hex(4)}"
+        )
+        os.rename(target, aside)
+        try:
+            os.rename(work, target)
+        except BaseException:
+            os.rename(aside, target)
+            raise
+        shutil.rmtree(aside, ignore_errors=True)
+    _fsync(target.parent)
+
+
+def _fsync(path: str | Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+class _FolderLock:
+    """An exclusive, non-blocking lock on ``.<name>.lock`` beside a folder.
+
+    ``flock`` (``msvcrt.locking`` on Windows) rather than a bare ``O_EXCL`` file: the OS
+    drops the lock when its process dies, even by SIGKILL, so a crashed writer never leaves a
+    stale lock behind. The file holds the writer's pid, for the refusal message.
+    """
+
+    def __init__(self, target: Path, *, shown: Any) -> None:
+        self.path = target.parent / f".{target.name}.lock"
+        self.shown = shown
+        self.fd: int | None = None
+
+    def __enter__(self) -> _FolderLock:
+        for _ in range(10):
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                _lock_fd(fd)
+            except OSError:
+                holder = os.read(fd, 32).decode(errors="replace").strip()
+                os.close(fd)
+                who = f" (pid {holder})" if holder.isdigit() else ""
+                raise SbiChurnError(
+                    f"{self.shown}: another sbi-churn process{who} is writing this folder right "
+                    "now; wait for it to finish, or write to another folder"
+                ) from None
+            # The holder we waited on may have unlinked the file before we locked it: then
+            # our lock is on an orphan, and a third process could lock a new file. Retry.
+            try:
+                current = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                current = False
+            if current:
+                os.ftruncate(fd, 0)
+                os.write(fd, f"{os.getpid()}\n".encode())
+                self.fd = fd
+                return self
+            os.close(fd)
+        raise SbiChurnError(f"{self.path}: could not take the lock; try again")
+
+    def __exit__(self, *exc: Any) -> None:
+        assert self.fd is not None
+        try:
+            # Unlinked while still locked: a waiter that opened it retries (see __enter__).
+            os.unlink(self.path)
+        except OSError:
+            pass
+        os.close(self.fd)
+        self.fd = None
+
+
+def _lock_fd(fd: int) -> None:
+    """Lock an open file exclusively, or raise OSError at once if another holds it."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - Windows
+        import msvcrt
+
+        msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
+    else:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
 
 
 def _stored_params(predictor: Any) -> dict:
@@ -197,7 +464,10 @@ def load_model(directory: str | Path) -> Any:
     """Rebuild a predictor stored by :func:`save_model`, without refitting.
 
     ``directory`` is the folder holding ``model.json`` (e.g. the output folder of
-    ``sbi-churn fit``). Raises :class:`~sbi_churn.errors.SbiChurnError` naming what is missing.
+    ``sbi-churn fit``). Every file is checked as it is read: anything missing, unreadable,
+    of an unknown format, changed since the fit was stored (the checksum of ``posterior.nc``)
+    or disagreeing with the other files raises :class:`~sbi_churn.errors.SbiChurnError`, one
+    line naming the file and what is wrong.
     """
     import importlib
 
@@ -212,18 +482,25 @@ def load_model(directory: str | Path) -> Any:
             f"{directory}: not a stored model ({', '.join(missing)} missing); point at the "
             "output folder of 'sbi-churn fit'"
         )
-    meta = json.loads((directory / "model.json").read_text())
-    if meta.get("format") != FORMAT_VERSION:
-        raise SbiChurnError(
-            f"{directory / 'model.json'}: format {meta.get('format')!r} is not the supported "
-            f"format {FORMAT_VERSION}; refit with this version of sbi-churn"
-        )
-    module_name, _, name = meta["class"].rpartition(".")
-    module = importlib.import_module(module_name)
-    cls = getattr(module, name)
-    predictor = cls(**meta["params"])
-    obj = azc.load(directory / "posterior.nc")
+    meta = _read_meta(directory / "model.json")
+    obj = _read_posterior(directory / "posterior.nc", meta)
     post = azc.group(obj, "posterior")
+    features, human = _read_tables(directory, meta, obj)
+
+    module_name, _, name = meta["class"].rpartition(".")
+    try:
+        module = importlib.import_module(module_name)
+        cls = getattr(module, name)
+    except (ImportError, AttributeError, ValueError) as exc:
+        raise _damaged(
+            directory / "model.json", f"its class {meta['class']!r} cannot be imported ({exc})"
+        ) from exc
+    try:
+        predictor = cls(**meta["params"])
+    except (TypeError, ValueError) as exc:
+        raise _damaged(
+            directory / "model.json", f"its params do not build a {name} ({exc})"
+        ) from exc
     samples = {k: np.asarray(post[k].transpose("chain", "draw", ...).values) for k in post}
     extra = {}
     if "sample_stats" in azc.groups(obj):
@@ -233,8 +510,153 @@ def load_model(directory: str | Path) -> Any:
             for arviz_name, numpyro_name in _EXTRA_FIELDS.items()
             if arviz_name in stats
         }
-    features = read_features(directory / "features.csv")
-    human = read_human(directory / "human.csv")
-    with _replaying(samples, extra, module):
-        predictor.fit(features, human)
+    try:
+        with _replaying(samples, extra, module):
+            predictor.fit(features, human)
+    except SbiChurnError as exc:
+        raise _damaged(directory, str(exc).rstrip(".")) from exc
+    except (KeyError, ValueError, TypeError, IndexError) as exc:
+        raise _damaged(
+            directory,
+            f"the stored posterior does not fit the stored model ({type(exc).__name__}: {exc})",
+        ) from exc
     return predictor
+
+
+def _damaged(where: Path, problem: str) -> SbiChurnError:
+    """The one-line error for a stored fit that cannot be used."""
+    problem = " ".join(str(problem).split())  # one line, whatever the cause's text held
+    return SbiChurnError(
+        f"{where}: {problem}; the stored fit is damaged or incomplete: refit it "
+        "('sbi-churn fit', or save_model) to store it again"
+    )
+
+
+def _read_meta(path: Path) -> dict:
+    """``model.json``, parsed and checked: a JSON object of a known format with every key."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise _damaged(path, f"cannot be read ({exc})") from exc
+    if not text.strip():
+        raise _damaged(path, "is empty")
+    try:
+        meta = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise _damaged(
+            path, f"is not valid JSON ({exc.msg} at line {exc.lineno} column {exc.colno})"
+        ) from exc
+    if not isinstance(meta, dict):
+        raise _damaged(path, f"holds a JSON {type(meta).__name__}, not an object")
+    if "format" not in meta:
+        raise _damaged(path, "has no 'format' key")
+    version = meta["format"]
+    if version not in READABLE_FORMATS or isinstance(version, bool):
+        known = ", ".join(str(v) for v in READABLE_FORMATS)
+        raise SbiChurnError(
+            f"{path}: format {version!r} is not one this sbi-churn reads ({known}); it was "
+            "stored by another version of sbi-churn: refit with this version, or use that one"
+        )
+    expected = {
+        "class": str,
+        "params": dict,
+        "feature_names": list,
+        "num_chains": int,
+        **({"posterior_sha256": str} if version >= 2 else {}),
+    }
+    for key, kind in expected.items():
+        if key not in meta:
+            raise _damaged(path, f"has no {key!r} key")
+        if not isinstance(meta[key], kind) or isinstance(meta[key], bool):
+            raise _damaged(
+                path, f"its {key!r} is a {type(meta[key]).__name__}, not a {kind.__name__}"
+            )
+    if not all(isinstance(f, str) for f in meta["feature_names"]):
+        raise _damaged(path, "its 'feature_names' are not all strings")
+    return meta
+
+
+def _read_posterior(path: Path, meta: dict) -> Any:
+    """``posterior.nc``: its checksum against ``model.json``, read, with the groups and
+    coordinates a stored fit has."""
+    expected = meta.get("posterior_sha256")
+    if expected is not None and _sha256(path) != expected:
+        raise _damaged(
+            path,
+            "does not match model.json (its sha256 differs from the one stored with the fit): "
+            "the file was changed or replaced after the fit was stored, or the folder is being "
+            "rewritten right now (then try again when that is done)",
+        )
+    try:
+        obj = azc.load(path)
+    except Exception as exc:
+        # h5py, h5netcdf and xarray each raise their own types for a damaged file; any of
+        # them means the same thing here.
+        raise _damaged(path, f"could not be read as netCDF ({type(exc).__name__}: {exc})") from exc
+    if "posterior" not in azc.groups(obj):
+        raise _damaged(path, "has no 'posterior' group")
+    post = azc.group(obj, "posterior")
+    for coord in ("chain", "draw", "level", "feature"):
+        if coord not in post.coords:
+            raise _damaged(path, f"its posterior has no {coord!r} coordinate")
+    if post.sizes["chain"] != meta["num_chains"]:
+        raise _damaged(
+            path,
+            f"its posterior has {post.sizes['chain']} chains but model.json says "
+            f"{meta['num_chains']}",
+        )
+    stored = list(meta["feature_names"])
+    features = [str(f) for f in post["feature"].values]
+    if features[: len(stored)] != stored:
+        raise _damaged(
+            path,
+            f"its posterior's features {features} are not model.json's feature_names {stored}",
+        )
+    return obj
+
+
+def _read_tables(directory: Path, meta: dict, obj: Any) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """``features.csv`` and ``human.csv``, read and checked against the posterior's levels
+    and model.json's feature names."""
+    n_levels = int(azc.group(obj, "posterior").sizes["level"])
+    path = directory / "features.csv"
+    features = read_features(path)
+    columns = [str(c) for c in features.columns if c != "level"]
+    if columns != list(meta["feature_names"]):
+        raise _damaged(
+            path,
+            f"its feature columns {columns} are not model.json's feature_names "
+            f"{meta['feature_names']}",
+        )
+    if len(features) != n_levels:
+        raise _damaged(
+            path, f"has {len(features)} levels but the posterior in posterior.nc has {n_levels}"
+        )
+    path = directory / "human.csv"
+    human = read_human(path, n_levels=n_levels)
+    levels = sorted(int(v) for v in human["level"])
+    observed = _observed_levels(obj)
+    if observed is not None and levels != observed:
+        raise _damaged(
+            path,
+            f"has telemetry of levels {_span(levels)} but the posterior was fitted on levels "
+            f"{_span(observed)}",
+        )
+    return features, human
+
+
+def _observed_levels(obj: Any) -> list[int] | None:
+    """The levels with telemetry the posterior was fitted on (coordinate ``observed_level``
+    of the observed data, else of any group); None if no group has it."""
+    names = azc.groups(obj)
+    for name in ["observed_data", *names]:
+        if name in names and "observed_level" in azc.group(obj, name).coords:
+            return sorted(int(v) for v in azc.group(obj, name)["observed_level"].values)
+    return None
+
+
+def _span(levels: list[int]) -> str:
+    """``1-8`` for a contiguous run, else the list (shortened)."""
+    if levels and levels == list(range(levels[0], levels[-1] + 1)):
+        return f"{levels[0]}-{levels[-1]}" if len(levels) > 1 else str(levels[0])
+    return str(levels if len(levels) <= 10 else [*levels[:10], "..."])

@@ -16,6 +16,18 @@ from ._posterior_report import (
     write_report,
 )
 
+#: What fit writes besides the stored model. An old copy of one of these that a refit does not
+#: write again (a plot it skipped) is from an older run, so it is not carried over.
+FIT_OUTPUTS = (
+    "predictions.csv",
+    "retention.csv",
+    "diagnostics.md",
+    "report.md",
+    "trace_rank.png",
+    "ppc_levels.png",
+    "retention.png",
+)
+
 
 @click.command()
 @click.option(
@@ -90,66 +102,74 @@ def fit(
 
     from ..diagnostics import diagnose
     from ..io import read_features, read_human
-    from ..model_store import predictor_to_arviz, save_model
+    from ..model_store import MODEL_FILES, atomic_folder, predictor_to_arviz, write_model_files
     from ..predictors.bayesian import BayesianPopulationPredictor
 
     out_dir = Path(out)
-    steps = tqdm(total=5, desc="fit", unit="step", disable=None)
-    steps.set_postfix_str("reading tables")
-    features = read_features(features_path)
-    human = read_human(human_path, n_levels=len(features))
-    steps.update()
-    steps.set_postfix_str(f"NUTS, {chains} chains x ({warmup} warm-up + {draws} draws)")
-    predictor = BayesianPopulationPredictor(
-        num_chains=chains,
-        num_warmup=warmup,
-        num_samples=draws,
-        target_accept=target_accept,
-        max_tree_depth=max_tree_depth,
-        position_trend=position_trend,
-        scale_precision=scale_precision,
-        residual_centre=residual_centre,
-        n_skill=grid_skill,
-        max_failures=grid_failures,
-        seed=seed,
-    )
-    predictor.fit(features, human)
-    steps.update()
-    steps.set_postfix_str("posterior predictive and ArviZ export")
-    posterior = predictor_to_arviz(predictor)
-    save_model(predictor, out_dir, arviz_obj=posterior)
-    steps.update()
-    steps.set_postfix_str("predictions and diagnostics")
-    tables = write_predictions(predictor, features, out_dir, interval)
-    report = diagnose(posterior, var_names=model_parameters(posterior))
-    write_diagnostics(report, out_dir)
-    steps.update()
-    steps.set_postfix_str("plots")
-    plots = write_plots(posterior, tables["retention"], out_dir, observed_human=human)
-    steps.update()
-    steps.close()
-    settings = (
-        f"{chains} chains x ({warmup} warm-up + {draws} draws), seed {seed}, "
-        f"target_accept {target_accept}, max tree depth {max_tree_depth}, type grid "
-        f"{grid_skill} skills x {grid_failures} failures, "
-        f"{residual_coordinates(predictor)}, {interval:.0%} intervals"
-    )
-    write_report(
-        out_dir,
-        title="Bayesian population model fit",
-        lines=[
-            f"Fitted on `{features_path}` ({len(features)} levels) and `{human_path}` "
-            f"({len(human)} levels with telemetry); {settings}.",
-        ],
-        files={
-            "posterior (netCDF, ArviZ)": "posterior.nc",
-            "stored model for `sbi-churn predict`": "model.json",
-            **{f"{name} table": f"{name}.csv" for name in tables},
-            "diagnostics": "diagnostics.md",
-            **plots,
-        },
-        report=report,
-    )
+    # The whole output folder is written as one: every file goes into a temporary sibling
+    # folder that replaces OUT in one rename at the end, under a lock taken here, before the
+    # minutes of sampling, so a second fit into the same OUT is refused at once. A lock alone
+    # would still leave a half-written folder after a crash, and swapping in only the stored
+    # model would leave predictions and plots of another run beside it; replacing the folder
+    # keeps every file in it from one run, and a fit that fails or is killed leaves the
+    # previous one as it was. Files in OUT that fit does not write are carried over.
+    with atomic_folder(out_dir, owned=(*MODEL_FILES, *FIT_OUTPUTS)) as work:
+        steps = tqdm(total=5, desc="fit", unit="step", disable=None)
+        steps.set_postfix_str("reading tables")
+        features = read_features(features_path)
+        human = read_human(human_path, n_levels=len(features))
+        steps.update()
+        steps.set_postfix_str(f"NUTS, {chains} chains x ({warmup} warm-up + {draws} draws)")
+        predictor = BayesianPopulationPredictor(
+            num_chains=chains,
+            num_warmup=warmup,
+            num_samples=draws,
+            target_accept=target_accept,
+            max_tree_depth=max_tree_depth,
+            position_trend=position_trend,
+            scale_precision=scale_precision,
+            residual_centre=residual_centre,
+            n_skill=grid_skill,
+            max_failures=grid_failures,
+            seed=seed,
+        )
+        predictor.fit(features, human)
+        steps.update()
+        steps.set_postfix_str("posterior predictive and ArviZ export")
+        posterior = predictor_to_arviz(predictor)
+        write_model_files(predictor, work, arviz_obj=posterior)
+        steps.update()
+        steps.set_postfix_str("predictions and diagnostics")
+        tables = write_predictions(predictor, features, work, interval)
+        report = diagnose(posterior, var_names=model_parameters(posterior))
+        write_diagnostics(report, work)
+        steps.update()
+        steps.set_postfix_str("plots")
+        plots = write_plots(posterior, tables["retention"], work, observed_human=human)
+        steps.update()
+        steps.close()
+        settings = (
+            f"{chains} chains x ({warmup} warm-up + {draws} draws), seed {seed}, "
+            f"target_accept {target_accept}, max tree depth {max_tree_depth}, type grid "
+            f"{grid_skill} skills x {grid_failures} failures, "
+            f"{residual_coordinates(predictor)}, {interval:.0%} intervals"
+        )
+        write_report(
+            work,
+            title="Bayesian population model fit",
+            lines=[
+                f"Fitted on `{features_path}` ({len(features)} levels) and `{human_path}` "
+                f"({len(human)} levels with telemetry); {settings}.",
+            ],
+            files={
+                "posterior (netCDF, ArviZ)": "posterior.nc",
+                "stored model for `sbi-churn predict`": "model.json",
+                **{f"{name} table": f"{name}.csv" for name in tables},
+                "diagnostics": "diagnostics.md",
+                **plots,
+            },
+            report=report,
+        )
     for warning in report.warnings:
         click.secho(f"Warning: {warning}", fg="yellow", err=True)
     for note in report.notes:
