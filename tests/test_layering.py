@@ -70,7 +70,18 @@ def _imports(name: str) -> list[tuple[str, int]]:
     path, is_package = MODULES[name]
     here = name.split(".") if is_package else name.split(".")[:-1]
     edges = []
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+    tree = ast.parse(path.read_text(), str(path))
+    # Imports under ``if TYPE_CHECKING:`` exist for type checkers only, never at run time.
+    typing_only = {
+        id(inner)
+        for node in ast.walk(tree)
+        if isinstance(node, ast.If) and ast.unparse(node.test).endswith("TYPE_CHECKING")
+        for stmt in node.body
+        for inner in ast.walk(stmt)
+    }
+    for node in ast.walk(tree):
+        if id(node) in typing_only:
+            continue
         if isinstance(node, ast.Import):
             edges += [(alias.name, node.lineno) for alias in node.names]
         elif isinstance(node, ast.ImportFrom):

@@ -1,15 +1,18 @@
 """MCMC and model-fit diagnostics of a posterior, with plain-words warnings.
 
-:func:`diagnose` reads an ArviZ object (either stack, through :mod:`sbi_churn.arviz_compat`) and
-returns a :class:`DiagnosticsReport`: the per-parameter table (mean, sd, interval, R-hat, bulk
-and tail ESS), divergent transitions per chain, E-BFMI per chain, PSIS-LOO (elpd and Pareto-k)
-per observed site, and one warning for each check that fails. The thresholds are the usual
+:func:`diagnose` reads an ArviZ object (either stack, through
+:mod:`sbi_churn.inference.arviz_compat`) and returns a :class:`DiagnosticsReport`: whether
+every chain moved, the per-parameter table (mean, sd, interval, R-hat, bulk and tail ESS),
+divergent transitions per chain, E-BFMI per chain, PSIS-LOO (elpd and Pareto-k) per observed
+site, and one warning for each check that fails. The thresholds are the usual
 ones (Vehtari et al. 2021 for R-hat and ESS; Betancourt 2016 for E-BFMI; Vehtari et al. 2024 for
 Pareto-k):
 
 =================  ==========  ==================================================
 check              warns when  what it means
 =================  ==========  ==================================================
+chain moved        all draws   that chain's warm-up failed: its draws are no sample
+                   the same
 R-hat              > 1.01      chains disagree: the sampler has not converged
 bulk ESS           < 400       too few effectively independent draws for means
 tail ESS           < 400       too few for the interval ends (5 %, 95 %)
@@ -27,9 +30,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ..predictors.chains import stuck_chain_message, stuck_chains
 from . import arviz_compat as azc
 
-__all__ = ["LOO_MIN_DRAWS", "THRESHOLDS", "DiagnosticsReport", "diagnose"]
+__all__ = ["LOO_MIN_DRAWS", "THRESHOLDS", "DiagnosticsReport", "diagnose", "stuck_chains"]
 
 #: Fewest posterior draws (chains x draws) for PSIS-LOO: with fewer, the Pareto tail of the
 #: importance weights has under 5 draws (ArviZ 1.x refuses it; ArviZ 0.x fits it regardless).
@@ -45,13 +49,15 @@ class DiagnosticsReport:
     Attributes
     ----------
     parameters:
-        :func:`sbi_churn.arviz_compat.summary` table, one row per scalar entry.
+        :func:`sbi_churn.inference.arviz_compat.summary` table, one row per scalar entry.
     n_chains, n_draws:
         Chains and kept draws per chain.
     divergences:
         Divergent transitions per chain, ``(n_chains,)``; ``None`` if not recorded.
     bfmi:
         E-BFMI per chain, ``(n_chains,)``; ``None`` if energies were not recorded.
+    stuck_chains:
+        Chains whose every draw of every checked variable is the same (0-based).
     loo:
         Observed site (or ``a+b`` for the joint, whole-level LOO) -> LOO result.
     warnings:
@@ -65,6 +71,7 @@ class DiagnosticsReport:
     n_draws: int
     divergences: np.ndarray | None
     bfmi: np.ndarray | None
+    stuck_chains: list[int] = field(default_factory=list)
     loo: dict[str, azc.LooResult] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
@@ -181,7 +188,8 @@ def diagnose(obj: Any, var_names: list[str] | None = None) -> DiagnosticsReport:
                 loo[joint.var_name] = joint
             except ValueError:  # sites over different observations: no joint LOO
                 pass
-    report = DiagnosticsReport(table, n_chains, n_draws, divergences, bfmi, loo)
+    stuck = stuck_chains(post, var_names) if n_draws > 1 else []
+    report = DiagnosticsReport(table, n_chains, n_draws, divergences, bfmi, stuck, loo)
     report.warnings = _warnings(report)
     if divergences is None:
         report.notes.append(
@@ -226,6 +234,9 @@ def _worst(bad: pd.DataFrame, column: str, largest: bool, show: int = 6) -> str:
 def _warnings(report: DiagnosticsReport) -> list[str]:
     t, out = report.parameters, []
     total = report.n_chains * report.n_draws
+    if report.stuck_chains:
+        message = stuck_chain_message(report.stuck_chains, report.n_chains)
+        out.append(message[0].upper() + message[1:])
     bad = t[t["r_hat"] > THRESHOLDS["r_hat"]]
     if len(bad):
         out.append(
