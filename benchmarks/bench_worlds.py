@@ -1,0 +1,682 @@
+"""Benchmark: the Bayesian population model's future-levels forecast, judged on several worlds.
+
+Each world is a level sequence with telemetry, fitted on its first levels and forecast on the
+rest (the "future levels" split of the evaluation protocol), exactly as ``sbi-churn forecast``
+does it (F3P features, difficulty trend in the level's position, 90 % intervals):
+
+* ``bundled``: the bundled virtual-human benchmark, fitted on levels 1-134, 135-168 forecast;
+  features F3P of ``mcts-drl-myopic`` with PPO's best-run features, as the CLI's default;
+* ``model``: Features and Human tables simulated from the Bayesian model itself
+  (``simulate_dataset``, ``--levels`` levels, ``--players`` players, ``--data-seed``), fitted
+  on the first 134/168 of the levels: the model judged where it is right;
+* ``misspecified-<seed>`` for each ``--world-seeds``: ``WorldSettings.draw(seed,
+  n_levels=--levels, n_players=--players)`` simulated with ``simulate_world(settings, seed)``,
+  F3P of ``mcts-drl-myopic`` with PPO's best-run features, fitted on ``world.n_released``
+  levels: a studio whose players the model was not written for.
+
+Per world it records every held-out level's truth and the Bayesian prediction with its 90 %
+and 50 % intervals (and the comparison predictors' points); the MSE of pass and churn of the
+Bayesian posterior mean beside the paper's baseline and extended predictors; the coverage of
+both intervals with its binomial standard error ``sqrt(c (1 - c) / n)``; and the fit's
+diagnostics over the global sites (``GLOBAL_SITES``, through ``inference.diagnostics.diagnose``):
+max R-hat, min bulk and tail ESS, divergences, stuck chains, fit wall time and min bulk ESS per
+fit second (warm-up included). Then the coverage and MSE pooled over every held-out level of
+every world, and per world whether the targets hold:
+
+* sampler: R-hat <= 1.01, bulk and tail ESS >= 400 for every global, 0 divergences;
+* intervals: 90 % coverage in 85-95 %, 50 % coverage in 40-60 % (pass and churn);
+* points: Bayesian churn MSE <= the extended predictor's, pass MSE <= the baseline's.
+
+Resumable: each world's result is a JSON file under ``--out`` named by the world and a key of
+every setting that changes it, the code of the model included (a hash of
+``sbi_churn/{population,predictors,worlds,features}/*.py`` and ``studies/forecast.py``), so a
+changed model is never served a stale result; an existing file with the same key is reused
+(``--fresh`` refits). The summary (per-world and pooled tables, the command line) goes to
+``benchmarks/results/bench_worlds.txt`` and is rewritten after every world. Timings are
+wall-clock on a shared machine; CPU seconds and the load average are recorded beside them.
+
+    python benchmarks/bench_worlds.py                      # all worlds, CLI defaults
+    python benchmarks/bench_worlds.py --compare baseline   # skip the slower extended predictor
+    python benchmarks/bench_worlds.py --worlds model,misspecified --world-seeds 0 1 2 3 4
+    python benchmarks/bench_worlds.py --quick              # tiny, to check it runs (~2 min)
+    python benchmarks/bench_worlds.py --compare baseline --summary-only   # tables, no fits
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import os
+import resource
+import shlex
+import subprocess
+import sys
+import tempfile
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+DEFAULT_OUT = RESULTS / "bench_worlds"
+SUMMARY = RESULTS / "bench_worlds.txt"
+#: The code whose change changes a result: it goes into every result file's key.
+CODE = (
+    "sbi_churn/population/*.py",
+    "sbi_churn/predictors/*.py",
+    "sbi_churn/worlds/*.py",
+    "sbi_churn/features/*.py",
+    "sbi_churn/studies/forecast.py",
+)
+AGENT, FEATURE_SET = "mcts-drl-myopic", "F3P"  # the CLI forecast's defaults
+BUNDLED_FIT, BUNDLED_LEVELS = 134, 168
+INTERVALS = (0.9, 0.5)
+#: Targets per world (see the module docstring).
+TARGETS = {
+    "r_hat": 1.01,
+    "ess": 400.0,
+    "coverage": {0.9: (0.85, 0.95), 0.5: (0.40, 0.60)},
+}
+RATES = {"pass": "pass_rate", "churn": "churn_rate"}
+FORMAT = 1  # of the result files
+
+
+# ---- settings, keys, files -------------------------------------------------------------------
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--worlds",
+        default="bundled,model,misspecified",
+        help="comma-separated: bundled, model, misspecified (one per --world-seeds) or "
+        "misspecified-<seed>",
+    )
+    parser.add_argument("--world-seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument(
+        "--levels", type=int, default=168, help="levels of the model and misspecified worlds"
+    )
+    parser.add_argument(
+        "--players", type=int, default=100_000, help="players of the model and misspecified worlds"
+    )
+    parser.add_argument("--data-seed", type=int, default=0, help="seed of the model world's data")
+    parser.add_argument("--chains", type=int, default=4)
+    parser.add_argument("--warmup", type=int, default=250)
+    parser.add_argument("--draws", type=int, default=250)
+    parser.add_argument("--seed", type=int, default=0, help="sampler seed")
+    parser.add_argument("--target-accept", type=float, default=0.85)
+    parser.add_argument(
+        "--compare",
+        default="baseline,extended",
+        help="the paper's predictors beside the Bayesian one, comma-separated ('none': none)",
+    )
+    parser.add_argument("--out", default=None, help=f"result files (default {DEFAULT_OUT})")
+    parser.add_argument("--summary", default=None, help=f"summary file (default {SUMMARY})")
+    parser.add_argument("--fresh", action="store_true", help="refit even where a result exists")
+    parser.add_argument(
+        "--summary-only",
+        action="store_true",
+        help="fit nothing: rebuild the summary from the newest result file of each world under "
+        "--out whose settings match, whatever code hash it was measured with (named there)",
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="tiny: 1 chain x (30 + 30), 40 levels, 5000 players, worlds model and "
+        "misspecified-0, baseline only; results under the temporary folder",
+    )
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.chains, args.warmup, args.draws = 1, 30, 30
+        args.levels, args.players = 40, 5_000
+        args.worlds, args.world_seeds, args.compare = "model,misspecified", [0], "baseline"
+        quick = Path(tempfile.gettempdir()) / "bench_worlds_quick"
+        args.out = args.out or str(quick)
+        args.summary = args.summary or str(quick / "bench_worlds.txt")
+    args.out = Path(args.out or DEFAULT_OUT)
+    args.summary = Path(args.summary or SUMMARY)
+    args.compare = [n.strip() for n in args.compare.split(",") if n.strip() not in ("", "none")]
+    unknown = [n for n in args.compare if n not in ("baseline", "extended")]
+    if unknown:
+        parser.error(f"--compare: unknown predictor {unknown[0]!r} (baseline, extended, none)")
+    args.world_names = world_names(args.worlds, args.world_seeds, parser)
+    return args
+
+
+def world_names(spec: str, seeds: list[int], parser: argparse.ArgumentParser) -> list[str]:
+    names: list[str] = []
+    for part in (p.strip() for p in spec.split(",")):
+        if part in ("bundled", "model"):
+            names.append(part)
+        elif part == "misspecified":
+            names += [f"misspecified-{s}" for s in seeds]
+        elif part.startswith("misspecified-") and part.split("-", 1)[1].isdigit():
+            names.append(part)
+        elif part:
+            parser.error(f"--worlds: unknown world {part!r} (bundled, model, misspecified)")
+    return list(dict.fromkeys(names))
+
+
+def code_hash() -> str:
+    """sha256 over the contents of the model's code (:data:`CODE`), path by path."""
+    digest = hashlib.sha256()
+    for pattern in CODE:
+        for path in sorted(ROOT.glob(pattern)):
+            digest.update(str(path.relative_to(ROOT)).encode() + b"\0")
+            digest.update(path.read_bytes() + b"\0")
+    return digest.hexdigest()[:12]
+
+
+def _git(*command: str) -> str:
+    try:
+        done = subprocess.run(
+            ["git", *command], cwd=ROOT, capture_output=True, text=True, check=True, timeout=30
+        )
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return done.stdout.strip()
+
+
+def world_settings(name: str, args: argparse.Namespace, code: str) -> dict[str, Any]:
+    """Every setting that changes this world's result (its file's key is their hash)."""
+    settings: dict[str, Any] = {
+        "format": FORMAT,
+        "world": name,
+        "code": code,
+        "chains": args.chains,
+        "warmup": args.warmup,
+        "draws": args.draws,
+        "seed": args.seed,
+        "target_accept": args.target_accept,
+        "position_trend": True,
+        "compare": list(args.compare),
+        "intervals": list(INTERVALS),
+    }
+    if name != "bundled":
+        settings.update(levels=args.levels, players=args.players)
+    if name == "model":
+        settings["data_seed"] = args.data_seed
+    return settings
+
+
+def result_path(out: Path, settings: dict[str, Any]) -> Path:
+    key = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:10]
+    return out / f"{settings['world']}_{key}.json"
+
+
+def latest_result(out: Path, settings: dict[str, Any]) -> dict[str, Any] | None:
+    """The newest result file under ``out`` with these settings, the code hash aside."""
+    want = {k: v for k, v in settings.items() if k != "code"}
+    found = []
+    for path in out.glob(f"{settings['world']}_*.json"):
+        record = json.loads(path.read_text())
+        if {k: v for k, v in record["settings"].items() if k != "code"} == want:
+            found.append((record["written"], path.stat().st_mtime, record))
+    return max(found, key=lambda f: f[:2])[2] if found else None
+
+
+def _plain(value: Any) -> Any:
+    """JSON-ready: numpy scalars to Python, NaN to None, containers recursively."""
+    import numpy as np
+
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, (np.bool_, bool)):
+        return bool(value)
+    if isinstance(value, (np.integer, int)):
+        return int(value)
+    if isinstance(value, (np.floating, float)):
+        return None if not math.isfinite(float(value)) else float(value)
+    return value
+
+
+def write_json(path: Path, data: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(_plain(data), indent=1) + "\n")
+    os.replace(tmp, path)
+
+
+# ---- the worlds -------------------------------------------------------------------------------
+
+
+def build_world(name: str, args: argparse.Namespace):
+    """``(features, human, last_fit_level, info)`` of one world."""
+    import pandas as pd
+
+    from sbi_churn.features import compute_features
+
+    if name == "bundled":
+        from sbi_churn.tables.io import read_human, read_runs
+        from sbi_churn.virtual_humans import BUNDLED_DIR
+
+        runs = pd.concat(
+            [read_runs(BUNDLED_DIR / f"runs_{a}.parquet") for a in (AGENT, "ppo")],
+            ignore_index=True,
+        )
+        human = read_human(BUNDLED_DIR / "human.csv")
+        features = compute_features(runs, AGENT, FEATURE_SET, n_levels=int(runs["level"].max()))
+        info = {"source": "bundled virtual-human benchmark", "features": f"{FEATURE_SET} {AGENT}"}
+        return features, human, BUNDLED_FIT, info
+    if name == "model":
+        from sbi_churn.population.bayes_model import simulate_dataset
+
+        features, human, _ = simulate_dataset(
+            args.levels, 3, players=args.players, seed=args.data_seed
+        )
+        cut = max(1, min(args.levels - 1, round(BUNDLED_FIT / BUNDLED_LEVELS * args.levels)))
+        info = {"source": f"simulate_dataset(seed={args.data_seed})", "features": "x1-x3"}
+        return features, human, cut, info
+    from sbi_churn.worlds.misspecified import WorldSettings, simulate_world
+
+    seed = int(name.split("-", 1)[1])
+    settings = WorldSettings.draw(seed, n_levels=args.levels, n_players=args.players)
+    world = simulate_world(settings, seed)
+    features = compute_features(world.runs, AGENT, FEATURE_SET, n_levels=world.n_levels)
+    info = {
+        "source": f"WorldSettings.draw({seed}), simulate_world(seed={seed})",
+        "features": f"{FEATURE_SET} {AGENT}",
+        "world_settings": settings.to_dict(),
+        "world_levels": world.n_levels,
+        "last_level_players": int(world.human["players"].iloc[-1]),
+    }
+    return features, world.human, world.n_released, info
+
+
+def _cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _coverage(inside: list[bool]) -> dict[str, Any]:
+    n = len(inside)
+    c = sum(inside) / n if n else float("nan")
+    return {"coverage": c, "se": math.sqrt(c * (1 - c) / n) if n else float("nan"), "n": n}
+
+
+def run_world(name: str, args: argparse.Namespace) -> dict[str, Any]:
+    """Fit one world, forecast its held-out levels, score and diagnose; the result dict."""
+    import numpy as np
+
+    from sbi_churn.inference.diagnostics import diagnose
+    from sbi_churn.inference.model_store import predictor_to_arviz
+    from sbi_churn.population.bayes_model import GLOBAL_SITES
+    from sbi_churn.predictors.baseline import BaselinePredictor
+    from sbi_churn.predictors.bayesian import BayesianPopulationPredictor
+    from sbi_churn.predictors.extended import ExtendedPredictor
+    from sbi_churn.studies.forecast import forecast_new_levels
+
+    start = time.perf_counter()
+    features, human, cut, info = build_world(name, args)
+    build_s = time.perf_counter() - start
+    bayesian = BayesianPopulationPredictor(
+        num_chains=args.chains,
+        num_warmup=args.warmup,
+        num_samples=args.draws,
+        target_accept=args.target_accept,
+        position_trend=True,
+        seed=args.seed,
+    )
+    clock: dict[str, float] = {}
+    fit = bayesian.fit
+
+    def timed_fit(*a, **kw):  # the fit alone: forecast_new_levels's fit_s includes predict
+        t, cpu = time.perf_counter(), _cpu()
+        out = fit(*a, **kw)
+        clock.update(wall=time.perf_counter() - t, cpu=_cpu() - cpu)
+        return out
+
+    bayesian.fit = timed_fit
+    known = {"baseline": BaselinePredictor, "extended": ExtendedPredictor}
+    load_before = os.getloadavg()
+    result = forecast_new_levels(
+        features,
+        human,
+        last_fit_level=cut,
+        interval=INTERVALS[0],
+        bayesian=bayesian,
+        compare={n: known[n]() for n in args.compare},
+    )
+    predicted = {INTERVALS[0]: result.predictions, INTERVALS[1]: None}
+    predicted[INTERVALS[1]] = result.bayesian.predict(features, interval=INTERVALS[1])
+    points = {n: p.predict(features) for n, p in result.others.items()}
+    held = result.predictions.index[result.predictions["role"] == "held back"]
+
+    levels = []
+    for level in held:
+        row: dict[str, Any] = {"level": int(level)}
+        for short, rate in RATES.items():
+            row[f"{short}_human"] = result.predictions.loc[level, f"{rate}_human"]
+            row[f"{short}_bayesian"] = result.predictions.loc[level, rate]
+            for p, table in predicted.items():
+                tag = f"{round(p * 100)}"
+                row[f"{short}_lo{tag}"] = table.loc[level, f"{rate}_lo"]
+                row[f"{short}_hi{tag}"] = table.loc[level, f"{rate}_hi"]
+            for other, table in points.items():
+                row[f"{short}_{other}"] = table.loc[level, rate]
+        levels.append(row)
+
+    posterior = predictor_to_arviz(result.bayesian)
+    report = diagnose(posterior, var_names=list(GLOBAL_SITES))
+    params = report.parameters
+    steps = np.asarray(result.bayesian.sample_stats_["num_steps"])
+    rhat = params["r_hat"].max()
+    bulk, tail = params["ess_bulk"].min(), params["ess_tail"].min()
+    diagnostics = {
+        "max_rhat": rhat,
+        "max_rhat_site": str(params["r_hat"].idxmax()) if params["r_hat"].notna().any() else None,
+        "min_bulk_ess": bulk,
+        "min_bulk_ess_site": str(params["ess_bulk"].idxmin())
+        if params["ess_bulk"].notna().any()
+        else None,
+        "min_tail_ess": tail,
+        "divergences": None if report.divergences is None else int(np.sum(report.divergences)),
+        "stuck_chains": list(report.stuck_chains),
+        "rerun_chains": list(getattr(result.bayesian, "rerun_chains_", [])),
+        "mean_leapfrog_steps": float(steps.mean()),
+        "fit_wall_s": clock["wall"],
+        "fit_cpu_s": clock["cpu"],
+        "min_bulk_ess_per_s": bulk / clock["wall"],
+        "warnings": list(report.warnings),
+    }
+    scores = {
+        name_: {"pass_mse": row["pass_mse"], "churn_mse": row["churn_mse"], "fit_s": row["fit_s"]}
+        for name_, row in result.scores.iterrows()
+    }
+    return {
+        "world": name,
+        "info": info,
+        "n_levels": len(features),
+        "last_fit_level": int(cut),
+        "held_out": len(held),
+        "held_levels": [int(held.min()), int(held.max())],
+        "coefficients": list(result.bayesian.coefficient_names_),
+        "levels": levels,
+        "scores": scores,
+        "coverage": coverage_of(levels),
+        "diagnostics": diagnostics,
+        "world_build_s": build_s,
+        "total_s": time.perf_counter() - start,
+        "load_average": [*load_before, *os.getloadavg()],
+    }
+
+
+def coverage_of(levels: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """``{"pass_90": {coverage, se, n}, ...}`` over the given held-out level rows."""
+    out = {}
+    for p in INTERVALS:
+        tag = f"{round(p * 100)}"
+        for short in RATES:
+            inside = [
+                r[f"{short}_lo{tag}"] <= r[f"{short}_human"] <= r[f"{short}_hi{tag}"]
+                for r in levels
+            ]
+            out[f"{short}_{tag}"] = _coverage(inside)
+    return out
+
+
+def mse_of(levels: list[dict[str, Any]], predictor: str, short: str) -> float:
+    errors = [
+        (r[f"{short}_{predictor}"] - r[f"{short}_human"]) ** 2
+        for r in levels
+        if r.get(f"{short}_{predictor}") is not None
+    ]
+    return sum(errors) / len(errors) if errors else float("nan")
+
+
+# ---- targets and tables -----------------------------------------------------------------------
+
+
+def _within(value: Any, lo: float, hi: float) -> bool:
+    return value is not None and lo <= value <= hi
+
+
+def targets(result: dict[str, Any]) -> dict[str, bool | None]:
+    """Whether each target holds (None: not measured, e.g. no extended predictor)."""
+    d = result["diagnostics"]
+    sampler = (
+        d["max_rhat"] is not None
+        and d["max_rhat"] <= TARGETS["r_hat"]
+        and d["min_bulk_ess"] is not None
+        and d["min_bulk_ess"] >= TARGETS["ess"]
+        and d["min_tail_ess"] is not None
+        and d["min_tail_ess"] >= TARGETS["ess"]
+        and d["divergences"] == 0
+        and not d["stuck_chains"]
+    )
+    out: dict[str, bool | None] = {"sampler": sampler}
+    for p, (lo, hi) in TARGETS["coverage"].items():
+        tag = f"{round(p * 100)}"
+        out[f"coverage_{tag}"] = all(
+            _within(result["coverage"][f"{s}_{tag}"]["coverage"], lo, hi) for s in RATES
+        )
+    scores = result["scores"]
+    bayes = scores["bayesian"]
+    out["churn_vs_extended"] = (
+        bayes["churn_mse"] <= scores["extended"]["churn_mse"] if "extended" in scores else None
+    )
+    out["pass_vs_baseline"] = (
+        bayes["pass_mse"] <= scores["baseline"]["pass_mse"] if "baseline" in scores else None
+    )
+    return out
+
+
+def _f(value: Any, spec: str) -> str:
+    return (
+        "-"
+        if value is None or (isinstance(value, float) and math.isnan(value))
+        else (format(value, spec))
+    )
+
+
+def _cov(c: dict[str, Any]) -> str:
+    return f"{_f(c['coverage'], '.0%')}±{_f(c['se'] * 100 if c['se'] is not None else None, '.0f')}"
+
+
+def _mark(ok: bool | None) -> str:
+    return "n/a" if ok is None else ("ok" if ok else "FAIL")
+
+
+def world_line(r: dict[str, Any]) -> str:
+    """One line of a world's figures, printed as it finishes."""
+    d, c, s = r["diagnostics"], r["coverage"], r["scores"]
+    t = targets(r)
+    mse = "; ".join(
+        f"{short} MSE " + " / ".join(f"{n} {_f(s[n][f'{short}_mse'], '.2e')}" for n in s)
+        for short in RATES
+    )
+    return (
+        f"{r['world']}: held out {r['held_levels'][0]}-{r['held_levels'][1]} ({r['held_out']}); "
+        f"R-hat {_f(d['max_rhat'], '.3f')}, ESS bulk {_f(d['min_bulk_ess'], '.0f')} "
+        f"tail {_f(d['min_tail_ess'], '.0f')}, {d['divergences']} div, stuck "
+        f"{d['stuck_chains'] or 'none'}, fit {d['fit_wall_s']:.0f} s "
+        f"({_f(d['min_bulk_ess_per_s'], '.2f')} ESS/s); cover 90 % pass {_cov(c['pass_90'])} "
+        f"churn {_cov(c['churn_90'])}, 50 % pass {_cov(c['pass_50'])} churn {_cov(c['churn_50'])}"
+        f"; {mse}; targets: " + ", ".join(f"{k} {_mark(v)}" for k, v in t.items())
+    )
+
+
+def _table(head: list[str], rows: list[list[str]]) -> list[str]:
+    widths = [max(len(str(x)) for x in col) for col in zip(head, *rows, strict=True)]
+    fmt = "  ".join(f"{{:>{w}}}" for w in widths)
+    return [fmt.format(*head), fmt.format(*("-" * w for w in widths))] + [
+        fmt.format(*row) for row in rows
+    ]
+
+
+def summary_lines(
+    results: list[dict[str, Any]], args: argparse.Namespace, code: str, pending: list[str]
+) -> list[str]:
+    lines = [
+        f"bench_worlds, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}",
+        "command: " + " ".join(shlex.quote(a) for a in [Path(sys.executable).name, *sys.argv]),
+        f"git HEAD {_git('rev-parse', '--short', 'HEAD')}, model code hash {code} "
+        f"({', '.join(CODE)}); machine {os.cpu_count()} cores, shared with other jobs",
+        f"fit: NUTS {args.chains} chains x ({args.warmup} warm-up + {args.draws} draws), seed "
+        f"{args.seed}, target_accept {args.target_accept}, position trend on, F3P of {AGENT} "
+        f"with PPO best-run features (bundled, misspecified); compare "
+        f"{', '.join(args.compare) or 'none'}; model/misspecified worlds {args.levels} levels, "
+        f"{args.players} players",
+        "targets: R-hat <= 1.01, bulk and tail ESS >= 400 (every global), 0 divergences, no "
+        "stuck chain; 90 % coverage 85-95 %, 50 % coverage 40-60 % (pass and churn); churn MSE "
+        "<= extended's, pass MSE <= baseline's",
+        "",
+    ]
+    if pending:
+        lines += [f"NOT DONE (yet): {', '.join(pending)}", ""]
+    if not results:
+        return lines
+    others = [n for n in ("baseline", "extended") if any(n in r["scores"] for r in results)]
+    head = ["world", "levels", "fit<=", "held", "R-hat", "bulk", "tail", "div", "fit s", "ESS/s"]
+    head += ["p90", "c90", "p50", "c50", "pass MSE B"] + [f"pass {n[:4]}" for n in others]
+    head += ["churn MSE B"] + [f"churn {n[:4]}" for n in others]
+    rows = []
+    for r in results:
+        d, c, s = r["diagnostics"], r["coverage"], r["scores"]
+        rows.append(
+            [
+                r["world"],
+                str(r["n_levels"]),
+                str(r["last_fit_level"]),
+                str(r["held_out"]),
+                _f(d["max_rhat"], ".3f"),
+                _f(d["min_bulk_ess"], ".0f"),
+                _f(d["min_tail_ess"], ".0f"),
+                str(d["divergences"]),
+                f"{d['fit_wall_s']:.0f}",
+                _f(d["min_bulk_ess_per_s"], ".2f"),
+                _cov(c["pass_90"]),
+                _cov(c["churn_90"]),
+                _cov(c["pass_50"]),
+                _cov(c["churn_50"]),
+                _f(s["bayesian"]["pass_mse"], ".2e"),
+                *[_f(s.get(n, {}).get("pass_mse"), ".2e") for n in others],
+                _f(s["bayesian"]["churn_mse"], ".2e"),
+                *[_f(s.get(n, {}).get("churn_mse"), ".2e") for n in others],
+            ]
+        )
+    lines += ["Per world (coverage ± binomial SE in points; MSE on the held-out levels):", ""]
+    lines += _table(head, rows)
+    lines += ["", "Targets per world:", ""]
+    names = list(targets(results[0]))
+    lines += _table(
+        ["world", *names], [[r["world"], *(_mark(v) for v in targets(r).values())] for r in results]
+    )
+    lines += ["", "Per world, in words:", ""] + [world_line(r) for r in results]
+    for r in results:
+        for warning in r["diagnostics"]["warnings"]:
+            lines.append(f"  {r['world']} diagnostics: {warning[:300]}")
+
+    pooled = [row for r in results for row in r["levels"]]
+    cover = coverage_of(pooled)
+    lines += ["", f"Pooled over {len(results)} worlds, {len(pooled)} held-out levels:", ""]
+    for p, (lo, hi) in TARGETS["coverage"].items():
+        tag = f"{round(p * 100)}"
+        for short in RATES:
+            cv = cover[f"{short}_{tag}"]
+            lines.append(
+                f"  {tag} % coverage, {short}: {cv['coverage']:.1%} ± {cv['se']:.1%} "
+                f"(n {cv['n']}; target {lo:.0%}-{hi:.0%}: "
+                f"{_mark(_within(cv['coverage'], lo, hi))})"
+            )
+    for short in RATES:
+        mses = {n: mse_of(pooled, n, short) for n in ["bayesian", *others]}
+        lines.append(
+            f"  {short} MSE pooled over levels: "
+            + ", ".join(f"{n} {_f(v, '.3e')}" for n, v in mses.items())
+        )
+    per_world = [
+        all(v is not False for v in targets(r).values()) and targets(r)["sampler"] for r in results
+    ]
+    lines.append(
+        f"  worlds meeting every target: {sum(per_world)} of {len(results)} (n/a targets not "
+        "counted)"
+    )
+    return lines
+
+
+# ---- main -------------------------------------------------------------------------------------
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    # One XLA host device per chain, before JAX starts its backend (the predictor's own
+    # setting comes too late when a world's simulation has already started it).
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_force_host_platform_device_count" not in flags:
+        os.environ["XLA_FLAGS"] = (
+            f"{flags} --xla_force_host_platform_device_count={max(1, args.chains)}"
+        ).strip()
+    from tqdm.auto import tqdm
+
+    code = code_hash()
+    if args.summary_only:
+        return summary_only(args, code)
+    print(
+        f"bench_worlds: {', '.join(args.world_names)}; {args.chains} chains x "
+        f"({args.warmup} + {args.draws}); compare {', '.join(args.compare) or 'none'}; "
+        f"results in {args.out}; code {code}",
+        flush=True,
+    )
+    results: dict[str, dict[str, Any]] = {}
+    failed: list[str] = []
+    bar = tqdm(args.world_names, desc="worlds", unit="world", disable=None)
+    for name in bar:
+        bar.set_postfix_str(name)
+        settings = world_settings(name, args, code)
+        path = result_path(args.out, settings)
+        if path.is_file() and not args.fresh:
+            results[name] = json.loads(path.read_text())["result"]
+            tqdm.write(f"{world_line(results[name])} [reused {path.name}]")
+        else:
+            try:
+                result = run_world(name, args)
+            except Exception:  # one world's failure must not lose the others
+                failed.append(name)
+                tqdm.write(f"{name}: FAILED\n{traceback.format_exc()}")
+                continue
+            record = {
+                "settings": settings,
+                "git_head": _git("rev-parse", "--short", "HEAD"),
+                "written": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+                "result": result,
+            }
+            write_json(path, record)
+            results[name] = json.loads(path.read_text())["result"]  # as a reader will see it
+            tqdm.write(f"{world_line(results[name])} [{result['total_s']:.0f} s, {path.name}]")
+        pending = [n for n in args.world_names if n not in results]
+        lines = summary_lines(list(results.values()), args, code, pending)
+        args.summary.parent.mkdir(parents=True, exist_ok=True)
+        args.summary.write_text("\n".join(lines) + "\n")
+    bar.close()
+    print("\n" + "\n".join(summary_lines(list(results.values()), args, code, failed)))
+    print(f"\nWrote {args.summary} and {len(results)} result file(s) in {args.out}")
+    return 1 if failed else 0
+
+
+def summary_only(args: argparse.Namespace, code: str) -> int:
+    results, missing, codes = [], [], set()
+    for name in args.world_names:
+        record = latest_result(args.out, world_settings(name, args, code))
+        if record is None:
+            missing.append(name)
+            continue
+        results.append(record["result"])
+        codes.add(record["settings"]["code"])
+    measured = ", ".join(sorted(codes)) or "none"
+    lines = summary_lines(results, args, f"{measured} (measured; the tree's now {code})", missing)
+    args.summary.parent.mkdir(parents=True, exist_ok=True)
+    args.summary.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines) + f"\n\nWrote {args.summary} from {len(results)} result file(s)")
+    return 1 if missing else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
