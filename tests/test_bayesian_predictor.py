@@ -61,9 +61,9 @@ def test_predict_returns_ordered_intervals_for_every_level(fitted):
     )
 
 
-def test_return_draws_gives_draw_by_level_arrays(fitted):
+def test_predict_draws_gives_the_draw_by_level_arrays_predict_summarises(fitted):
     model, features, _, _ = fitted
-    table, draws = model.predict(features, return_draws=True)
+    table, draws = model.predict(features), model.predict_draws(features)
     assert set(draws) == {"pass_rate", "churn_rate"}
     assert draws["pass_rate"].shape == (model.num_chains * model.num_samples, N_LEVELS)
     np.testing.assert_allclose(draws["churn_rate"].mean(axis=0), table.churn_rate)

@@ -45,20 +45,24 @@ class DrawsPredictor(RatePredictor):
         self.fitted_levels_ = list(human.index)
         self.base_ = BaselinePredictor(clip=False).fit(features.reset_index(), human.reset_index())
 
-    def _predict(self, features, interval=0.9, return_draws=False):
+    supports_draws = True
+
+    def _predict_draws(self, features):
         mean = self.base_.predict(features.reset_index())
         rng = np.random.default_rng(self.seed)
-        draws = {
+        return {
             rate: mean[rate].to_numpy()
             + self.spread * rng.standard_normal((self.n_draws, len(mean)))
             for rate in ("pass_rate", "churn_rate")
         }
-        table = mean.copy()
-        for rate, d in draws.items():
+
+    def _predict(self, features, interval):
+        table = self.base_.predict(features.reset_index())[["pass_rate", "churn_rate"]]
+        for rate, d in self._predict_draws(features).items():
             table[f"{rate}_lo"], table[f"{rate}_hi"] = np.quantile(
                 d, [(1 - interval) / 2, (1 + interval) / 2], axis=0
             )
-        return (table, draws) if return_draws else table
+        return table
 
 
 PREDICTORS = {

@@ -95,8 +95,10 @@ def test_scores_are_computed_on_the_held_back_levels_only(job):
     inside = (held["churn_rate"] >= predicted["churn_rate_lo"]) & (
         held["churn_rate"] <= predicted["churn_rate_hi"]
     )
-    assert scores.loc["bayesian", "churn_coverage"] == pytest.approx(inside.mean())
-    assert np.isnan(scores.loc["baseline", "churn_coverage"])
+    assert scores.loc["bayesian", "churn_cov90"] == pytest.approx(inside.mean())
+    assert np.isnan(scores.loc["baseline", "churn_cov90"])
+    # The one scorer gives the forecast the draw scores cross-validation has.
+    assert scores.loc["bayesian", ["pass_cov50", "pass_crps"]].notna().all()
     assert (scores["fit_s"] > 0).all()  # each predictor's fit time is reported
 
 

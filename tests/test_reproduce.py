@@ -195,14 +195,24 @@ class DrawsPredictor(RatePredictor):
     def _fit(self, features, human):
         self.base_ = BaselinePredictor(clip=False).fit(features.reset_index(), human.reset_index())
 
-    def _predict(self, features, interval=0.9, return_draws=False):
+    supports_draws = True
+
+    def _predict_draws(self, features):
         mean = self.base_.predict(features.reset_index())
         rng = np.random.default_rng(0)
-        draws = {
+        return {
             r: mean[r].to_numpy() + self.spread * rng.standard_normal((self.n_draws, len(mean)))
             for r in ("pass_rate", "churn_rate")
         }
-        return (mean, draws) if return_draws else mean
+
+    def _predict(self, features, interval):
+        draws = self._predict_draws(features)
+        table = self.base_.predict(features.reset_index())[["pass_rate", "churn_rate"]]
+        for rate, d in draws.items():
+            table[f"{rate}_lo"], table[f"{rate}_hi"] = np.quantile(
+                d, [(1 - interval) / 2, (1 + interval) / 2], axis=0
+            )
+        return table
 
 
 def test_bayesian_rows_get_coverage_crps_and_fill_a_docs_page(done, bench, tmp_path):

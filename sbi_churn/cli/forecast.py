@@ -247,16 +247,17 @@ def _comparison_predictors(names: str) -> dict:
 
 
 def _scores_markdown(scores, interval: float) -> str:
+    from ..studies.scoring import coverage_name
+
     head = (
         f"| predictor | pass MSE | churn MSE | pass {interval:.0%} coverage | "
         f"churn {interval:.0%} coverage | fit (s) |"
     )
     lines = [head, "|---|---|---|---|---|---|"]
+    columns = [f"{rate}_{coverage_name(interval)}" for rate in ("pass", "churn")]
     for name, row in scores.iterrows():
-        cover = [
-            "—" if row[c] != row[c] else f"{row[c]:.0%}"
-            for c in ("pass_coverage", "churn_coverage")
-        ]
+        values = [row.get(c, float("nan")) for c in columns]
+        cover = ["—" if v != v else f"{v:.0%}" for v in values]  # NaN: no interval
         lines.append(
             f"| {name} | {row['pass_mse']:.5f} | {row['churn_mse']:.7f} | {cover[0]} | {cover[1]} "
             f"| {row['fit_s']:.0f} |"

@@ -8,9 +8,13 @@ on every level before it (who is still playing), so
 * ``predict(features)`` takes features for a whole sequence (the same one, or one with levels
   inserted, removed, reordered or appended) and returns one row per level of it.
 
-Predictors follow scikit-learn's contract: ``__init__`` only stores parameters, ``fit`` returns
-``self``, learned state ends in ``_``, inputs are validated once here at the boundary, and
-``predict`` before ``fit`` raises :class:`~sbi_churn.tables.errors.NotFittedError`.
+Predictors follow scikit-learn's contract (subclasses of :class:`sklearn.base.BaseEstimator`, so
+``get_params``, ``set_params`` and ``sklearn.base.clone`` work): ``__init__`` only stores
+parameters, ``fit`` returns ``self``, learned state ends in ``_``, inputs are validated once here
+at the boundary, and ``predict`` before ``fit`` raises
+:class:`~sbi_churn.tables.errors.NotFittedError`. Every ``predict`` returns the same table shape
+(:class:`RatePredictor`); a predictor that has predictive draws declares it
+(:attr:`RatePredictor.supports_draws`) and gives them from ``predict_draws``.
 
 Every predictor sees the same design matrix: ``fit`` fits a
 :class:`~sbi_churn.predictors.design.ReleasedDesign` on the released levels (``design_``: which
@@ -20,16 +24,28 @@ names, per level, the kept features outside the released levels' range.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import ClassVar
 
 import numpy as np
 import pandas as pd
+from sklearn.base import BaseEstimator
 
 from ..tables import validate_features, validate_human
-from ..tables.errors import NotFittedError, TableError
+from ..tables.errors import NotFittedError, SbiChurnError, TableError
 from .design import ReleasedDesign
 
-__all__ = ["RatePredictor", "check_fit_inputs", "check_predict_inputs"]
+__all__ = ["PREDICTION_COLUMNS", "RatePredictor", "check_fit_inputs", "check_predict_inputs"]
+
+#: The columns of ``predict`` every predictor shares, in order (the band ones where it has
+#: intervals); predictor-specific columns follow them, ``extrapolated`` comes last.
+PREDICTION_COLUMNS = (
+    "pass_rate",
+    "churn_rate",
+    "pass_rate_lo",
+    "pass_rate_hi",
+    "churn_rate_lo",
+    "churn_rate_hi",
+)
 
 
 def check_fit_inputs(
@@ -75,25 +91,78 @@ def check_predict_inputs(features: pd.DataFrame) -> pd.DataFrame:
     return table
 
 
-class RatePredictor:
+class RatePredictor(BaseEstimator):
     """Base class: predicts per-level ``pass_rate`` and ``churn_rate`` from features.
 
-    Subclasses implement ``_fit(features, human)`` and ``_predict(features)``; both receive
-    validated tables indexed by level (every input column: covariates come from
-    ``self.design_.transform``). ``_predict`` returns a DataFrame indexed by level with at least
-    ``pass_rate`` and ``churn_rate``.
+    The contract every predictor keeps (scikit-learn's; :mod:`sklearn.base`'s ``clone``,
+    ``get_params`` and ``set_params`` work on each, reading ``__init__``'s parameters):
+
+    ``fit(features, human) -> self``
+        learns from a sequence's features and the Human table of its released levels.
+    ``predict(features, *, interval=0.9) -> DataFrame``
+        one row per level of the sequence, indexed by ``level``; columns ``pass_rate``,
+        ``churn_rate``, then, for a predictor with intervals, ``pass_rate_lo``,
+        ``pass_rate_hi``, ``churn_rate_lo``, ``churn_rate_hi`` (the central ``interval``
+        band); then any columns the predictor documents as its own; last ``extrapolated``.
+        A predictor without intervals ignores ``interval`` and has no band columns.
+    ``predict_draws(features) -> {"pass_rate": ..., "churn_rate": ...}``
+        only where the class declares :attr:`supports_draws`: predictive draws
+        ``(n_draws, n_levels)`` per rate, the draws ``predict`` summarises.
+
+    Subclasses implement ``_fit(features, human)``, ``_predict(features, interval)`` and,
+    with ``supports_draws = True``, ``_predict_draws(features)``; each receives validated
+    tables indexed by level (every input column: covariates come from
+    ``self.design_.transform``).
     """
+
+    #: Whether :meth:`predict_draws` is available (the harness scores draws where it is).
+    supports_draws: ClassVar[bool] = False
 
     def fit(self, features: pd.DataFrame, human: pd.DataFrame) -> RatePredictor:
         """Fit on a level sequence's features and the Human table of its released levels."""
-        features, human = check_fit_inputs(features, human)
-        self.feature_names_in_ = np.asarray(features.columns, dtype=object)
-        self.design_ = ReleasedDesign().fit(features, human.index)
+        features, human = self._start_fit(features, human)
         self._fit(features, human)
         return self
 
-    def predict(self, features: pd.DataFrame, **kwargs: Any) -> pd.DataFrame:
-        """Predict every level of a sequence; returns a DataFrame indexed by ``level``."""
+    def predict(self, features: pd.DataFrame, *, interval: float = 0.9) -> pd.DataFrame:
+        """Predict every level of a sequence; a DataFrame indexed by ``level`` (class docstring).
+
+        ``interval`` is the probability of the central band in ``*_lo``/``*_hi``, in (0, 1).
+        """
+        features = self._predict_inputs(features)
+        if not 0 < interval < 1:
+            raise SbiChurnError(f"interval must be a probability in (0, 1), not {interval!r}")
+        table = self._predict(features, interval=interval)
+        first = [c for c in PREDICTION_COLUMNS if c in table.columns]
+        table = table[first + [c for c in table.columns if c not in first]]
+        table["extrapolated"] = self.design_.extrapolated(features.to_numpy(dtype=float))
+        return table
+
+    def predict_draws(self, features: pd.DataFrame) -> dict[str, np.ndarray]:
+        """Predictive draws per rate, ``{"pass_rate", "churn_rate"} -> (n_draws, n_levels)``.
+
+        Only for a class with ``supports_draws = True``; columns follow the levels of
+        ``features`` in order, as the rows of :meth:`predict`.
+        """
+        if not self.supports_draws:
+            raise NotImplementedError(
+                f"{type(self).__name__} gives point predictions only, no draws "
+                "(its supports_draws is False); use predict()"
+            )
+        return self._predict_draws(self._predict_inputs(features))
+
+    def _start_fit(
+        self, features: pd.DataFrame, human: pd.DataFrame
+    ) -> tuple[pd.DataFrame, pd.DataFrame]:
+        """The boundary of every fit: validate the inputs, record the features and fit the
+        released-level design; returns ``(features, human)`` indexed by level."""
+        features, human = check_fit_inputs(features, human)
+        self.feature_names_in_ = np.asarray(features.columns, dtype=object)
+        self.design_ = ReleasedDesign().fit(features, human.index)
+        return features, human
+
+    def _predict_inputs(self, features: pd.DataFrame) -> pd.DataFrame:
+        """Validated features of a fitted predictor, in the columns it was fitted with."""
         self._check_fitted()
         features = check_predict_inputs(features)
         missing = [c for c in self.feature_names_in_ if c not in features.columns]
@@ -104,29 +173,20 @@ class RatePredictor:
                 column=missing[0],
                 expected="the feature columns " + ", ".join(map(str, self.feature_names_in_)),
             )
-        features = features[list(self.feature_names_in_)]
-        out = self._predict(features, **kwargs)
-        table = out[0] if isinstance(out, tuple) else out
-        table["extrapolated"] = self.design_.extrapolated(features.to_numpy(dtype=float))
-        return out
+        return features[list(self.feature_names_in_)]
+
+    def __sklearn_is_fitted__(self) -> bool:
+        return hasattr(self, "feature_names_in_")
 
     def _check_fitted(self) -> None:
-        if not hasattr(self, "feature_names_in_"):
+        if not self.__sklearn_is_fitted__():
             raise NotFittedError(self)
-
-    def get_params(self) -> dict[str, Any]:
-        """Constructor parameters (scikit-learn style)."""
-        import inspect
-
-        names = [p for p in inspect.signature(type(self).__init__).parameters if p != "self"]
-        return {name: getattr(self, name) for name in names}
-
-    def __repr__(self) -> str:
-        params = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
-        return f"{type(self).__name__}({params})"
 
     def _fit(self, features: pd.DataFrame, human: pd.DataFrame) -> None:  # pragma: no cover
         raise NotImplementedError
 
-    def _predict(self, features: pd.DataFrame, **kwargs: Any) -> pd.DataFrame:  # pragma: no cover
+    def _predict(self, features: pd.DataFrame, interval: float) -> pd.DataFrame:  # pragma: no cover
+        raise NotImplementedError
+
+    def _predict_draws(self, features: pd.DataFrame) -> dict[str, np.ndarray]:  # pragma: no cover
         raise NotImplementedError

@@ -58,7 +58,8 @@ class BaselinePredictor(RatePredictor):
         values = self.pass_model_.predict(self.design_.transform(features.to_numpy(dtype=float)))
         return np.clip(values, 0, 1) if (self.clip if clip is None else clip) else values
 
-    def _predict(self, features: pd.DataFrame) -> pd.DataFrame:
+    def _predict(self, features: pd.DataFrame, interval: float) -> pd.DataFrame:
+        # Point predictions: no band, so ``interval`` has nothing to set.
         x = self.design_.transform(features.to_numpy(dtype=float))
         pass_rate = self.pass_model_.predict(x)
         churn_rate = self.churn_model_.predict(x)

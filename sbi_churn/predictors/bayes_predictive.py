@@ -21,9 +21,12 @@ _CHUNK = 200  # draws per batched mean-field call: bounds memory at ~chunk x gri
 
 
 class PredictiveMixin:
-    """``predict``, ``posterior_predictive``, ``retention_curve`` and ``what_if``."""
+    """``predict``, ``predict_draws``, ``posterior_predictive``, ``retention_curve``, what-if."""
 
-    predict_draws: int = 1000
+    supports_draws = True
+    #: Posterior draws (about, over all chains) behind a prediction of a sequence other than
+    #: the fitted one, whose every draw needs a mean-field pass.
+    n_predict_draws: int = 1000
 
     # -- the sequence and its difficulty residuals ------------------------------------------
 
@@ -42,7 +45,7 @@ class PredictiveMixin:
         per_chain = len(self.samples_["difficulty_sd"]) // n_chains
         keep = per_chain
         if thin:
-            keep = max(1, min(per_chain, self.predict_draws // n_chains))
+            keep = max(1, min(per_chain, self.n_predict_draws // n_chains))
         cols = np.linspace(0, per_chain - 1, keep).round().astype(int)
         return np.arange(n_chains)[:, None] * per_chain + cols[None, :]
 
@@ -136,7 +139,7 @@ class PredictiveMixin:
         Returns ``pass_rate_obs``, ``churn_rate_obs`` (observed rates, likelihood noise
         included) and ``pass_rate_latent``, ``churn_rate_latent`` (mean field), each
         ``(n_chains, n_draws, n_levels)``; for a sequence other than the fitted one the draws
-        are thinned to about ``predict_draws`` in all.
+        are thinned to about ``n_predict_draws`` in all.
         """
         self._check_fitted()
         raw = self.features_fit_ if features is None else self._raw(features)
@@ -148,14 +151,18 @@ class PredictiveMixin:
             "churn_rate_latent": latent["churn_rate"],
         }
 
-    def _predict(self, features: pd.DataFrame, interval: float = 0.9, return_draws=False):
+    def _predict(self, features: pd.DataFrame, interval: float) -> pd.DataFrame:
+        latent, observed = self._draws_of(features)
+        return _summarise(features.index, latent, observed, interval)
+
+    def _predict_draws(self, features: pd.DataFrame) -> dict[str, np.ndarray]:
+        # The same draws as _predict's (same seed), chains flattened: (n_draws, n_levels).
+        _, observed = self._draws_of(features)
+        return {k: v.reshape(-1, v.shape[-1]) for k, v in observed.items()}
+
+    def _draws_of(self, features: pd.DataFrame) -> tuple[dict, dict]:
         raw = features.to_numpy(dtype=float)
-        latent, observed = self._sequence_draws(raw, self._source_levels(raw))
-        table = _summarise(features.index, latent, observed, interval)
-        if return_draws:
-            flat = {k: v.reshape(-1, v.shape[-1]) for k, v in observed.items()}
-            return table, flat
-        return table
+        return self._sequence_draws(raw, self._source_levels(raw))
 
     def retention_curve(self, features: pd.DataFrame, interval: float = 0.9) -> pd.DataFrame:
         """Share of starting players still playing after each level, with bands.

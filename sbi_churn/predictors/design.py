@@ -87,7 +87,7 @@ class ReleasedDesign:
                     f"released levels differ from its most common value (at least {need} must), "
                     "so the released levels cannot say what it does",
                     UninformativeFeatureWarning,
-                    stacklevel=3,
+                    stacklevel=4,  # at the caller of RatePredictor.fit (through _start_fit)
                 )
         kept = x[:, self.kept_]
         self.mean_ = kept.mean(axis=0)

@@ -192,7 +192,8 @@ class ExtendedPredictor(RatePredictor):
             return 1
         return self.n_jobs
 
-    def _predict(self, features: pd.DataFrame) -> pd.DataFrame:
+    def _predict(self, features: pd.DataFrame, interval: float) -> pd.DataFrame:
+        # Point predictions: no band, so ``interval`` has nothing to set.
         difficulty = self.difficulty(features)
         n = len(features)
         pass_rate, churn_rate, reached, pass_se, churn_se = np.zeros(

@@ -3,15 +3,15 @@
 A configuration is ``(agent, feature set, predictor)``. For each, the levels with telemetry are
 split (5-fold cross-validation with a fixed seed, or the *future-levels* split: fit on the first
 levels, predict the rest); each predictor is fitted on the features of the whole sequence and
-the Human rows of the training levels, then scored on the held-out levels:
+the Human rows of the training levels, then scored on the held-out levels by
+:func:`~sbi_churn.studies.scoring.score_predictions`, the scorer the forecast shares:
 
 * ``pass_mse``, ``churn_mse``: mean squared error over the held-out levels;
-* for a predictor that returns posterior draws (``predict(features, return_draws=True)``, as
+* for a predictor that gives predictive draws (``supports_draws``, ``predict_draws``, as
   :class:`~sbi_churn.predictors.bayesian.BayesianPopulationPredictor` does): coverage of the
-  central 50 % and 90 % intervals (share of held-out levels whose human rate lies inside, from
-  the draws' quantiles) and the CRPS of the draws,
-  ``CRPS(F, y) = E|X - y| - E|X - X'| / 2`` with ``X, X' ~ F`` independent, estimated from the
-  ``n`` draws as ``mean_i |x_i - y| - sum_ij |x_i - x_j| / (2 n^2)``.
+  central 50 % and 90 % intervals (``pass_cov50``, ``pass_cov90``, ...: share of held-out
+  levels whose human rate lies inside, from the draws' quantiles) and the CRPS of the draws
+  (``pass_crps``, ...); for one with a band and no draws, the coverage of its 90 % band.
 
 :func:`table1` averages the fold scores as the paper's Table 1 (mean and sample sd, ``ddof =
 1``, over folds); :func:`table1_markdown` writes it as Markdown. Each finished (configuration,
@@ -22,8 +22,8 @@ predictor's parameters, the split and the data, so an interrupted run resumes wh
 from __future__ import annotations
 
 import hashlib
-import inspect
 import json
+import re
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,10 +31,12 @@ from typing import Literal
 
 import numpy as np
 import pandas as pd
+from sklearn.base import clone
 from sklearn.model_selection import KFold
 
 from ..predictors.base import RatePredictor, check_fit_inputs
 from ..tables import validate_human
+from .scoring import RATES, crps_from_draws, score_predictions
 
 __all__ = [
     "RATES",
@@ -48,8 +50,8 @@ __all__ = [
     "table1_markdown",
 ]
 
-RATES = ("pass_rate", "churn_rate")
-_SHORT = {"pass_rate": "pass", "churn_rate": "churn"}
+#: The band of the held-out predictions' ``*_lo``/``*_hi`` columns.
+_BAND = 0.9
 Split = Literal["cv", "future"]
 PredictorSpec = RatePredictor | Callable[[], RatePredictor]
 
@@ -120,52 +122,13 @@ def future_split(
 
 
 # ------------------------------------------------------------------------------------------
-# Scores
-
-
-def crps_from_draws(draws: np.ndarray, observed: np.ndarray) -> np.ndarray:
-    """CRPS of each column's draws ``(n_draws, n_levels)`` against ``observed`` ``(n_levels,)``.
-
-    ``mean_i |x_i - y| - (1 / n^2) sum_i (2 i - n - 1) x_(i)`` with ``x_(i)`` sorted, which is
-    the energy form ``E|X - y| - E|X - X'| / 2`` of the empirical distribution of the draws.
-    Lower is better; for a point forecast it reduces to the absolute error.
-    """
-    draws = np.asarray(draws, dtype=float)
-    n = draws.shape[0]
-    first = np.abs(draws - observed[None, :]).mean(axis=0)
-    weights = (2 * np.arange(1, n + 1) - n - 1)[:, None]
-    spread = (weights * np.sort(draws, axis=0)).sum(axis=0) / n**2
-    return first - spread
-
-
-def _draw_scores(draws: Mapping[str, np.ndarray], human: pd.DataFrame, idx: np.ndarray) -> dict:
-    scores = {}
-    for rate in RATES:
-        d = np.asarray(draws[rate])[:, idx]
-        y = human[rate].to_numpy()
-        for prob in (0.5, 0.9):
-            lo, hi = np.quantile(d, [(1 - prob) / 2, (1 + prob) / 2], axis=0)
-            scores[f"{_SHORT[rate]}_cov{round(prob * 100)}"] = float(np.mean((y >= lo) & (y <= hi)))
-        scores[f"{_SHORT[rate]}_crps"] = float(crps_from_draws(d, y).mean())
-    return scores
-
-
-def _gives_draws(predictor: RatePredictor) -> bool:
-    for method in ("predict", "_predict"):
-        fn = getattr(predictor, method, None)
-        if fn is not None and "return_draws" in inspect.signature(fn).parameters:
-            return True
-    return False
-
-
-# ------------------------------------------------------------------------------------------
 # The loop
 
 
 def _make(spec: PredictorSpec) -> RatePredictor:
-    """A fresh, unfitted predictor from an instance (cloned by its parameters) or a factory."""
+    """A fresh, unfitted predictor from an instance (``sklearn.base.clone``) or a factory."""
     if isinstance(spec, RatePredictor):
-        return type(spec)(**spec.get_params())
+        return clone(spec)
     return spec()
 
 
@@ -191,24 +154,17 @@ def _cache_path(cache_dir: Path | None, key: dict) -> Path | None:
 def _run_fold(predictor, features, human, train, test) -> tuple[dict, pd.DataFrame]:
     predictor.fit(features, human.loc[train].reset_index())
     truth = human.loc[test]
-    if _gives_draws(predictor):
-        table, draws = predictor.predict(features, return_draws=True)
-    else:
-        table, draws = predictor.predict(features), None
-    table = table.loc[test]
-    scores: dict = {"n_test": len(test)}
-    for rate in RATES:
-        scores[f"{_SHORT[rate]}_mse"] = float(np.mean((table[rate] - truth[rate]) ** 2))
+    table = predictor.predict(features, interval=_BAND)
+    draws = predictor.predict_draws(features) if predictor.supports_draws else None
+    scores = {"n_test": len(test), **score_predictions(table, truth, draws, interval=_BAND)}
+    held = table.loc[test]
     out = pd.DataFrame({"level": test})
     for rate in RATES:
-        out[rate] = table[rate].to_numpy()
+        out[rate] = held[rate].to_numpy()
         out[f"human_{rate}"] = truth[rate].to_numpy()
-    if draws is not None:
-        idx = features.index.get_indexer(test)
-        scores.update(_draw_scores(draws, truth, idx))
-        for rate in RATES:
-            d = np.asarray(draws[rate])[:, idx]
-            out[f"{rate}_lo"], out[f"{rate}_hi"] = np.quantile(d, [0.05, 0.95], axis=0)
+    for rate in RATES:
+        for end in ("lo", "hi") if f"{rate}_lo" in held else ():
+            out[f"{rate}_{end}"] = held[f"{rate}_{end}"].to_numpy()
     return scores, out
 
 
@@ -282,7 +238,7 @@ def evaluate(
         predictor = _make(predictors[config.predictor])
         key = {
             **vars(config),
-            "params": repr(sorted(predictor.get_params().items())),
+            "params": repr(sorted(predictor.get_params(deep=False).items())),
             "class": type(predictor).__qualname__,
             "split": split,
             "fold": k,
@@ -342,8 +298,9 @@ def table1_markdown(table: pd.DataFrame, digits: int = 5) -> str:
     best = {}
     for s in scores:
         values = table[f"{s}_mean"]
-        if s.endswith(("cov50", "cov90")):
-            values = (values - int(s[-2:]) / 100).abs()
+        nominal = _coverage_level(s)
+        if nominal is not None:
+            values = (values - nominal).abs()
         best[s] = values.idxmin() if values.notna().any() else None
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for i, row in table.iterrows():
@@ -363,5 +320,14 @@ def table1_markdown(table: pd.DataFrame, digits: int = 5) -> str:
 
 def _score_title(score: str) -> str:
     rate, _, kind = score.partition("_")
-    name = {"mse": "MSE", "crps": "CRPS", "cov50": "50 % coverage", "cov90": "90 % coverage"}
-    return f"{rate.capitalize()} rate {name.get(kind, kind)}"
+    nominal = _coverage_level(score)
+    name = {"mse": "MSE", "crps": "CRPS"}.get(kind, kind)
+    if nominal is not None:
+        name = f"{round(nominal * 100)} % coverage"
+    return f"{rate.capitalize()} rate {name}"
+
+
+def _coverage_level(score: str) -> float | None:
+    """The nominal probability of a coverage score (``pass_cov90`` -> 0.9), else None."""
+    match = re.fullmatch(r"[a-z]+_cov(\d+)", score)
+    return int(match.group(1)) / 100 if match else None

@@ -1,16 +1,19 @@
 """The studio's job: fit on released levels, forecast the new ones, check against what happened.
 
-:func:`forecast_new_levels` fits the Bayesian population model on the Human rows of the levels
-``<= last_fit_level`` (features for the whole sequence, so who reaches a level is modelled
-from every level before it), predicts every level with credible intervals, and scores the
-levels after the cut against their held-back telemetry. The paper's baseline and extended
-predictors are fitted on the same split and scored the same way, so the figures sit side by
-side:
+:func:`forecast_new_levels` fits every predictor the same way on the Human rows of the levels
+``<= last_fit_level`` (features for the whole sequence, so who reaches a level is modelled from
+every level before it): the Bayesian population model and, beside it, the paper's baseline and
+extended predictors. Each predicts every level (with its ``interval`` band where it has one) and
+is scored on the levels after the cut against their held-back telemetry by
+:func:`~sbi_churn.studies.scoring.score_predictions`, the scorer cross-validation uses, so the
+figures sit side by side:
 
 * ``pass_mse``, ``churn_mse``: mean squared error of the point prediction (posterior mean);
-* ``pass_coverage``, ``churn_coverage``: share of held-back levels whose rate lies inside the
-  central ``interval`` credible interval (Bayesian model only);
-* ``fit_s``: wall-clock seconds of the predictor's fit and prediction.
+* ``pass_cov90``, ``churn_cov90`` (for ``interval=0.9``): share of held-back levels whose rate
+  lies inside the central ``interval`` interval, for a predictor with intervals; with
+  predictive draws (the Bayesian model) also ``*_cov50`` and the CRPS ``*_crps``;
+* ``levels``: the held-back levels scored; ``fit_s``: wall-clock seconds of the predictor's fit
+  and prediction.
 
 With a binomial standard error, ``n`` held-back levels estimate a coverage of 0.9 to within
 about ``sqrt(0.9 * 0.1 / n)`` (0.05 for 34 levels).
@@ -27,10 +30,9 @@ import pandas as pd
 
 from ..predictors.base import check_fit_inputs
 from ..tables.errors import SbiChurnError
+from .scoring import RATES, score_predictions
 
 __all__ = ["ForecastResult", "forecast_new_levels"]
-
-RATES = ("pass_rate", "churn_rate")
 
 
 @dataclass
@@ -44,7 +46,10 @@ class ForecastResult:
         the held-back or fitted truth (``*_human``, NaN without telemetry) and ``role``
         (``"fit"``, ``"held back"``, ``"no telemetry"``).
     scores:
-        One row per predictor, on the held-back levels.
+        One row per predictor (``bayesian`` first, then ``compare``'s names), on the held-back
+        levels: ``levels``, the scores of
+        :func:`~sbi_churn.studies.scoring.score_predictions` (NaN where a predictor has no
+        such score) and ``fit_s``.
     bayesian:
         The fitted :class:`~sbi_churn.predictors.bayesian.BayesianPopulationPredictor`.
     others:
@@ -57,21 +62,6 @@ class ForecastResult:
     others: dict[str, Any] = field(default_factory=dict)
     last_fit_level: int = 134
     interval: float = 0.9
-
-
-def _score(name: str, predicted: pd.DataFrame, truth: pd.DataFrame, interval: float) -> dict:
-    row: dict[str, Any] = {"predictor": name, "levels": len(truth)}
-    for rate in RATES:
-        short = rate.split("_")[0]
-        error = predicted.loc[truth.index, rate] - truth[rate]
-        row[f"{short}_mse"] = float(np.mean(error**2))
-        if f"{rate}_lo" in predicted:
-            lo = predicted.loc[truth.index, f"{rate}_lo"]
-            hi = predicted.loc[truth.index, f"{rate}_hi"]
-            row[f"{short}_coverage"] = float(np.mean((truth[rate] >= lo) & (truth[rate] <= hi)))
-        else:
-            row[f"{short}_coverage"] = np.nan
-    return row
 
 
 def forecast_new_levels(
@@ -118,19 +108,23 @@ def forecast_new_levels(
     bayesian = BayesianPopulationPredictor() if bayesian is None else bayesian
     if compare is None:
         compare = {"baseline": BaselinePredictor(), "extended": ExtendedPredictor()}
-
-    start = time.perf_counter()
-    bayesian.fit(features, fit_human)
-    predicted = bayesian.predict(features, interval=interval)
-    scores = [_score("bayesian", predicted, held_back, interval)]
-    scores[-1]["fit_s"] = time.perf_counter() - start
-    for name, predictor in compare.items():
+    if "bayesian" in compare:
+        raise SbiChurnError(
+            "compare names a predictor 'bayesian', the name of the Bayesian model's own row; "
+            "give it another name"
+        )
+    predictors = {"bayesian": bayesian, **compare}
+    scores, tables = [], {}
+    for name, predictor in predictors.items():
         start = time.perf_counter()
         predictor.fit(features, fit_human)
-        scores.append(_score(name, predictor.predict(features), held_back, interval))
-        scores[-1]["fit_s"] = time.perf_counter() - start
+        tables[name] = predictor.predict(features, interval=interval)
+        draws = predictor.predict_draws(features) if predictor.supports_draws else None
+        row = score_predictions(tables[name], held_back, draws, interval=interval)
+        seconds = time.perf_counter() - start
+        scores.append({"predictor": name, "levels": len(held_back), **row, "fit_s": seconds})
 
-    table = predicted.copy()
+    table = tables["bayesian"].copy()
     for rate in RATES:
         table[f"{rate}_human"] = human_by_level[rate].reindex(table.index)
     table["role"] = np.where(
