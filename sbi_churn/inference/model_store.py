@@ -21,11 +21,12 @@ the previous fit in place. :func:`load_model` checks every file it reads (JSON, 
 checksum, netCDF, tables against the posterior's levels and features) and names in one line
 what is wrong. Formats: 2 (this one); 1 (before the checksum) still loads, unchecksummed.
 
-:func:`load_model` rebuilds the predictor *without refitting*: it runs the predictor's own
-``fit`` on the stored tables with NumPyro's ``MCMC`` replaced, for that call only, by a
-stand-in whose ``run`` replays the stored draws. So every fitted attribute is derived by the
-same code as in a real fit (standardisation, checks, model arguments) and nothing here copies
-the predictor's internals; predictions of the rebuilt predictor equal the original's.
+:func:`load_model` rebuilds the predictor *without refitting*: it hands the stored tables and
+draws to the predictor's own ``restore``, which runs every step of ``fit`` but the sampling
+(:meth:`~sbi_churn.predictors.bayesian.BayesianPopulationPredictor.restore`). So every fitted
+attribute is derived by the same code as in a real fit (standardisation, checks, model
+arguments) and nothing here copies the predictor's internals; predictions of the rebuilt
+predictor equal the original's.
 
 ArviZ layout of :func:`predictor_to_arviz` (coordinates ``level`` 1..L, ``observed_level`` the
 levels with telemetry, ``feature`` the feature names):
@@ -48,10 +49,9 @@ import os
 import secrets
 import shutil
 from collections.abc import Iterable, Iterator
-from contextlib import ExitStack, contextmanager
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
-from unittest import mock
 
 import numpy as np
 import pandas as pd
@@ -412,54 +412,6 @@ def _stored_params(predictor: Any) -> dict:
     return params
 
 
-class _ReplayMCMC:
-    """Stands in for ``numpyro.infer.MCMC``: ``run`` samples nothing, the draws are stored."""
-
-    def __init__(self, samples: dict, extra: dict, kernel: Any = None, **settings: Any) -> None:
-        self._samples, self._extra = samples, extra
-        self.sampler = kernel
-        self.num_warmup = settings.get("num_warmup")
-        self.num_samples = settings.get("num_samples")
-        self.num_chains = settings.get("num_chains", 1)
-        self.chain_method = settings.get("chain_method", "sequential")
-
-    def run(self, rng_key: Any, *args: Any, extra_fields: Any = (), **kwargs: Any) -> None:
-        self._args, self._kwargs = args, kwargs
-        shapes = {v.shape[:2] for v in self._samples.values()}
-        if shapes != {(self.num_chains, self.num_samples)}:
-            raise SbiChurnError(
-                f"the stored posterior has draws {sorted(shapes)} (chains, draws) but the "
-                f"stored settings say {self.num_chains} chains x {self.num_samples} draws"
-            )
-
-    @staticmethod
-    def _flatten(arrays: dict, group_by_chain: bool) -> dict:
-        if group_by_chain:
-            return dict(arrays)
-        return {k: v.reshape(-1, *v.shape[2:]) for k, v in arrays.items()}
-
-    def get_samples(self, group_by_chain: bool = False) -> dict:
-        return self._flatten(self._samples, group_by_chain)
-
-    def get_extra_fields(self, group_by_chain: bool = False) -> dict:
-        return self._flatten(self._extra, group_by_chain)
-
-
-@contextmanager
-def _replaying(samples: dict, extra: dict, predictor_module: Any):
-    import numpyro.infer
-
-    def factory(kernel: Any = None, **settings: Any) -> _ReplayMCMC:
-        return _ReplayMCMC(samples, extra, kernel, **settings)
-
-    with ExitStack() as stack:
-        stack.enter_context(mock.patch.object(numpyro.infer, "MCMC", factory))
-        # Also where the predictor's module imported the name at its top, if it did.
-        if hasattr(predictor_module, "MCMC"):
-            stack.enter_context(mock.patch.object(predictor_module, "MCMC", factory))
-        yield
-
-
 def load_model(directory: str | Path) -> Any:
     """Rebuild a predictor stored by :func:`save_model`, without refitting.
 
@@ -510,9 +462,13 @@ def load_model(directory: str | Path) -> Any:
             for arviz_name, numpyro_name in _EXTRA_FIELDS.items()
             if arviz_name in stats
         }
+    if not callable(getattr(predictor, "restore", None)):
+        raise _damaged(
+            directory / "model.json",
+            f"its class {meta['class']!r} cannot rebuild a stored fit (it has no restore)",
+        )
     try:
-        with _replaying(samples, extra, module):
-            predictor.fit(features, human)
+        predictor.restore(features, human, samples, extra)
     except SbiChurnError as exc:
         raise _damaged(directory, str(exc).rstrip(".")) from exc
     except (KeyError, ValueError, TypeError, IndexError) as exc:

@@ -6,7 +6,7 @@ Fitted state (scikit-learn style, trailing underscore):
 
 ``mcmc_``
     the :class:`numpyro.infer.MCMC` object (settings such as ``num_chains``; the draws are read
-    from ``draws_``);
+    from ``draws_``; not run in a fit rebuilt by :meth:`BayesianPopulationPredictor.restore`);
 ``draws_``, ``sample_stats_``
     posterior draws and sampler statistics (``diverging``, ``num_steps``, ``energy``) as numpy
     arrays ``(n_chains, n_draws, ...)``, copied off the devices once after sampling (JAX
@@ -224,14 +224,59 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
     # -- fitting ---------------------------------------------------------------------------
 
     def _fit(self, features: pd.DataFrame, human: pd.DataFrame) -> None:
-        import jax
-        from numpyro.infer import MCMC, NUTS, init_to_median
-        from numpyro.infer.mcmc import MCMC as RealMCMC  # the class itself, even when replayed
+        self._prepare(features, human)
+        self._sample()
+        self._finish()
 
-        from ..population.bayes_model import SCALE_PRECISION, ResidualCentre, population_model
+    def restore(
+        self,
+        features: pd.DataFrame,
+        human: pd.DataFrame,
+        draws: dict[str, np.ndarray],
+        sample_stats: dict[str, np.ndarray],
+    ) -> BayesianPopulationPredictor:
+        """Rebuild a fit from its posterior draws without sampling; returns ``self``.
+
+        What :func:`~sbi_churn.inference.model_store.load_model` does with a stored fit.
+        ``features`` and ``human`` are the tables the fit was made on, ``draws`` its posterior
+        draws by site, each ``(num_chains, num_samples, ...)``, and ``sample_stats`` its
+        sampler statistics (``diverging``, ``num_steps``, ``energy``; any may be missing). The
+        inputs go through the steps of ``fit`` but the sampling (validation, the released-level
+        design, the checks, standardisation and model arguments), so the rebuilt predictor
+        predicts exactly as the fitted one did. A ``"pilot"`` setting runs its pilot again (a
+        stored fit keeps the numbers its pilot chose instead); stuck chains are not rerun.
+        """
+        features, human = self._start_fit(features, human)
+        self._prepare(features, human)
+        shapes = {np.shape(v)[:2] for v in draws.values()}
+        if shapes != {(self.num_chains, self.num_samples)}:
+            raise SbiChurnError(
+                f"the stored posterior has draws {sorted(shapes)} (chains, draws) but the "
+                f"stored settings say {self.num_chains} chains x {self.num_samples} draws"
+            )
+        # Not run: its settings (num_chains, chain_method, ...) describe the fit all the same.
+        self.mcmc_ = self._sampler(
+            self.num_warmup, self.num_samples, self.num_chains, self.chain_method_
+        )
+        self.draws_ = {k: np.array(v) for k, v in draws.items()}  # writable copies
+        self.sample_stats_ = {k: np.array(v) for k, v in sample_stats.items()}
+        self.rerun_chains_, self.stuck_chains_ = [], []
+        self._finish()
+        return self
+
+    def _prepare(self, features: pd.DataFrame, human: pd.DataFrame) -> None:
+        """Every step of a fit before sampling, shared by ``fit`` and :meth:`restore`.
+
+        Checks the telemetry and the settings, records the fitted sequence, builds the model's
+        arguments (``model_kwargs_``) and fixes the observed residuals' coordinates
+        (``scale_precision_``, ``residual_centre_``), with a pilot run where asked.
+        """
+        import jax
+
+        from ..population.bayes_model import SCALE_PRECISION, ResidualCentre
 
         reclaim_compiled_code()  # the earlier fits' programs, before this one adds its own
-        method = choose_chain_method(self.num_chains, self.chain_method)
+        self.chain_method_ = choose_chain_method(self.num_chains, self.chain_method)
         raw = features.to_numpy(dtype=float)
         self.features_fit_ = raw
         self.coefficient_names_ = list(self.design_.kept_names_)
@@ -250,29 +295,9 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
                 "precision, so it needs no kappa_0)"
             )
         self.model_kwargs_ = self._model_kwargs(self._standardise(raw))
-
-        def sampler(warmup: int, draws: int, chains: int, chain_method: str) -> MCMC:
-            kernel = NUTS(
-                population_model,
-                dense_mass=_mass_structure(self.dense_mass),
-                target_accept_prob=self.target_accept,
-                max_tree_depth=self.max_tree_depth,
-                # Prior medians (eps = 0) start every chain in the bulk; NumPyro's default,
-                # uniform on (-2, 2) unconstrained, starts precisions at e^-2 and wastes warm-up.
-                init_strategy=init_to_median(num_samples=15),
-            )
-            return MCMC(
-                kernel,
-                num_warmup=warmup,
-                num_samples=draws,
-                num_chains=chains,
-                chain_method=chain_method,
-                progress_bar=self.progress_bar,
-            )
-
         if kappa_0 == "pilot" or centre == "pilot":
             # A function of the data alone (and the seed), so the posterior is unchanged.
-            pilot = sampler(self.PILOT_WARMUP, self.PILOT_DRAWS, 1, "sequential")
+            pilot = self._sampler(self.PILOT_WARMUP, self.PILOT_DRAWS, 1, "sequential")
             pilot.run(
                 jax.random.PRNGKey(self.seed + 1),
                 **self.model_kwargs_,
@@ -296,22 +321,53 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
             self.scale_precision_ = None
             self.model_kwargs_["residual_centre"] = centre
         self.residual_centre_ = centre
-        self.mcmc_ = sampler(self.num_warmup, self.num_samples, self.num_chains, method)
+
+    def _sample(self) -> None:
+        """NUTS on the prepared model: ``mcmc_``, ``draws_``, ``sample_stats_`` (stuck chains
+        rerun once, ``rerun_chains_``, ``stuck_chains_``)."""
+        import jax
+
+        self.mcmc_ = self._sampler(
+            self.num_warmup, self.num_samples, self.num_chains, self.chain_method_
+        )
         self.mcmc_.run(
             jax.random.PRNGKey(self.seed), extra_fields=_EXTRA_FIELDS, **self.model_kwargs_
         )
-        self.chain_method_ = method
         self.draws_ = _to_host(self.mcmc_.get_samples(group_by_chain=True))
         self.sample_stats_ = _to_host(self.mcmc_.get_extra_fields(group_by_chain=True))
         self.rerun_chains_, self.stuck_chains_ = [], []
-        if isinstance(self.mcmc_, RealMCMC):  # not when a stored fit is replayed
-            self._rerun_stuck_chains(
-                lambda: sampler(self.num_warmup, self.num_samples, 1, "sequential")
-            )
-        self.samples_ = {k: v.reshape(-1, *v.shape[2:]) for k, v in self.draws_.items()}
-        self._complete_latent_rates(raw)
+        self._rerun_stuck_chains()
 
-    def _rerun_stuck_chains(self, one_chain) -> None:
+    def _finish(self) -> None:
+        """The fitted state derived from the draws: ``samples_`` and every level's latent rates."""
+        self.samples_ = {k: v.reshape(-1, *v.shape[2:]) for k, v in self.draws_.items()}
+        self._complete_latent_rates(self.features_fit_)
+
+    def _sampler(self, warmup: int, draws: int, chains: int, chain_method: str) -> Any:
+        """An unrun ``numpyro.infer.MCMC`` of NUTS on the population model."""
+        from numpyro.infer import MCMC, NUTS, init_to_median
+
+        from ..population.bayes_model import population_model
+
+        kernel = NUTS(
+            population_model,
+            dense_mass=_mass_structure(self.dense_mass),
+            target_accept_prob=self.target_accept,
+            max_tree_depth=self.max_tree_depth,
+            # Prior medians (eps = 0) start every chain in the bulk; NumPyro's default,
+            # uniform on (-2, 2) unconstrained, starts precisions at e^-2 and wastes warm-up.
+            init_strategy=init_to_median(num_samples=15),
+        )
+        return MCMC(
+            kernel,
+            num_warmup=warmup,
+            num_samples=draws,
+            num_chains=chains,
+            chain_method=chain_method,
+            progress_bar=self.progress_bar,
+        )
+
+    def _rerun_stuck_chains(self) -> None:
         """Rerun, once each, the chains that did not move, from a new start.
 
         A chain whose every kept draw is the same had its step size collapse in warm-up (its
@@ -331,7 +387,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
             return
         n = self.num_chains
         for chain in stuck:
-            rerun = one_chain()
+            rerun = self._sampler(self.num_warmup, self.num_samples, 1, "sequential")
             key = jax.random.fold_in(jax.random.PRNGKey(self.seed), 1 + chain)
             rerun.run(key, extra_fields=_EXTRA_FIELDS, **self.model_kwargs_)
             draws = _to_host(rerun.get_samples(group_by_chain=True))
@@ -349,7 +405,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
             else f"rerun once from a new start, chain(s) {self.stuck_chains_} still did not move"
             + (f" (chain(s) {moved} did)" if moved else "")
         )
-        warnings.warn(f"{message} (its warm-up failed); {outcome}", StuckChainWarning, stacklevel=4)
+        warnings.warn(f"{message} (its warm-up failed); {outcome}", StuckChainWarning, stacklevel=5)
 
     def _complete_latent_rates(self, raw: np.ndarray) -> None:
         """Mean-field rates of every fitted level, where sampling stopped at the last observed.
