@@ -150,3 +150,17 @@ def test_diagnose_names_a_chain_that_did_not_move():
     report = diagnose(azc.from_draws(draws))
     assert report.stuck_chains == [2]
     assert any(w.startswith("Chain 2 of 0-3 did not move") for w in report.warnings)
+
+
+def test_the_report_names_dropped_features_and_extrapolated_levels(world):
+    from sbi_churn.reports.posterior import design_notes
+
+    features, released = world
+    table = _with_saturating_feature(features)
+    x1 = features.loc[features.level <= N_RELEASED, "x1"]
+    table.loc[table.level == N_LEVELS, "x1"] = x1.min() - (x1.max() - x1.min())
+    with pytest.warns(UninformativeFeatureWarning):
+        model = BaselinePredictor().fit(table, released)
+    text = "\n".join(design_notes(model, model.predict(table)))
+    assert "Left out of the fit: `best_run`" in text
+    assert "Extrapolated: 1 level(s)" in text and f"{N_LEVELS} (x1)" in text

@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from ..reports.posterior import (
+    design_notes,
     model_parameters,
     residual_coordinates,
     write_diagnostics,
@@ -165,6 +166,7 @@ def fit(
             lines=[
                 f"Fitted on `{features_path}` ({len(features)} levels) and `{human_path}` "
                 f"({len(human)} levels with telemetry); {settings}.",
+                *design_notes(predictor, tables["predictions"]),
             ],
             files={
                 "posterior (netCDF, ArviZ)": "posterior.nc",

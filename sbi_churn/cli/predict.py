@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from ..reports.posterior import write_predictions, write_report
+from ..reports.posterior import design_notes, write_predictions, write_report
 
 
 @click.command()
@@ -82,6 +82,7 @@ def predict(
             f"{source} ({len(features)} levels, {new} of them new or changed, "
             f"predicted from the prior of their difficulty residual); "
             f"{interval:.0%} intervals.",
+            *design_notes(predictor, tables["predictions"]),
         ],
         files={**{f"{name} table": f"{name}.csv" for name in tables}, **plots},
     )
