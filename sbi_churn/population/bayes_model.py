@@ -55,7 +55,7 @@ benchmark (``sbi-churn forecast``, 4 chains x (250 + 250)) from bulk ESS 33 to 1
 tail ESS 67 to 170, at the same ~33 leapfrog steps per draw (``skill_sd`` went from 177 to 105).
 Where the pass precision is far from ``kappa_0`` the residuals' posterior widths are off by
 ``sqrt(kappa_p / kappa_0)`` and NUTS diverges more: in simulation-based calibration (30 levels,
-1 chain x (300 + 300), ``benchmarks/sbc_population.py``) the fits with the most divergences
+1 chain x (300 + 300), ``benchmarks/studies/sbc_population.py``) the fits with the most divergences
 had true ``kappa_p`` of 2344, 1723 and 305 (53, 35 and 15 divergences). The predictor's
 ``scale_precision="pilot"`` sets ``kappa_0`` from the data, to the posterior median of a short
 pilot run (1 chain x (100 + 50) at ``kappa_0 = 100``). On those 3 fits, the next 2 worst and 3

@@ -18,10 +18,10 @@ settings skips the seeds already there (other settings are refused). The summary
 (``sbc_population.txt``) and the rank histograms (``sbc_population.png``) are rewritten from
 every row present after each run, so a partial run still leaves honest partial results.
 
-    nice -n 10 python benchmarks/sbc_population.py --replications 100   # the committed run
-    python benchmarks/sbc_population.py --replications 100 --scale-precision pilot \
+    nice -n 10 python benchmarks/studies/sbc_population.py --replications 100   # the committed run
+    python benchmarks/studies/sbc_population.py --replications 100 --scale-precision pilot \
         --out benchmarks/results/sbc_pilot                               # committed, 29 min
-    python benchmarks/sbc_population.py --replications 2 --quick         # check that it runs
+    python benchmarks/studies/sbc_population.py --replications 2 --quick         # check that it runs
 
 ``--scale-precision pilot`` fits each replication with ``kappa_0`` (the observed levels'
 residual scale, see :func:`~sbi_churn.population.bayes_model.population_model`) set to the
@@ -30,7 +30,7 @@ posterior median of the pass precision from a pilot run (one chain, 100 warm-up 
 number fixes it. ``--seeds`` runs the listed seeds instead of ``1000..1000 + replications - 1``
 (to compare settings on chosen fits; use another ``--out``):
 
-    python benchmarks/sbc_population.py --scale-precision pilot \
+    python benchmarks/studies/sbc_population.py --scale-precision pilot \
         --seeds 1028,1072,1000,1065,1016,1001,1002,1003 --out benchmarks/results/sbc_pilot_worst
 
 The samplers run with numpyro's progress-bar loop, its bars switched off (``TQDM_DISABLE``):
@@ -73,7 +73,7 @@ from sbi_churn.population.typegrid import TypeGrid
 from sbi_churn.predictors.bayesian import BayesianPopulationPredictor, check_scale_precision
 from sbi_churn.tables.errors import SbiChurnError
 
-RESULTS = Path(__file__).parent / "results"
+RESULTS = Path(__file__).parents[1] / "results"
 SETTINGS = (
     "levels",
     "features",
@@ -197,7 +197,7 @@ def summarise(table: pd.DataFrame, args) -> tuple[str, list[dict]]:
     threshold = 0.01 / len(names)
     uniform = all(r["p_value"] > threshold for r in rows)
     lines = [
-        "SBC of the Bayesian population model (benchmarks/sbc_population.py)",
+        "SBC of the Bayesian population model (benchmarks/studies/sbc_population.py)",
         f"settings: {json.dumps({k: getattr(args, k) for k in SETTINGS})}",
         f"replications done: {len(table)} (seeds {table.seed.min()}..{table.seed.max()})",
         f"thinned draws per fit: {args.ranks - 1}; smallest bulk ESS of a global parameter per "

@@ -13,8 +13,8 @@ the adapted step size and the bulk ESS of every scalar global parameter:
 Timings are wall and CPU seconds on a shared machine; steps per draw and ESS are the figures to
 compare. Output also goes to ``benchmarks/results/bench_bayes_geometry.txt``.
 
-    python benchmarks/bench_bayes_geometry.py                 # 168 levels, 500 + 500 (minutes each)
-    python benchmarks/bench_bayes_geometry.py --quick         # 20 levels, 40 + 40, to check it runs
+    python benchmarks/studies/bench_bayes_geometry.py                 # 168 levels, 500 + 500 (minutes each)
+    python benchmarks/studies/bench_bayes_geometry.py --quick         # 20 levels, 40 + 40, to check it runs
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from numpyro.infer import MCMC, NUTS, init_to_median
 from sbi_churn.population import bayes_model
 from sbi_churn.population.bayes_model import GLOBAL_SITES, population_model, simulate_dataset
 
-RESULT = Path(__file__).parent / "results" / "bench_bayes_geometry.txt"
+RESULT = Path(__file__).parents[1] / "results" / "bench_bayes_geometry.txt"
 
 
 def centred_model(features, observed_levels=None, pass_rate=None, churn_rate=None, players=None):
