@@ -13,8 +13,8 @@ the adapted step size and the bulk ESS of every scalar global parameter:
 Timings are wall and CPU seconds on a shared machine; steps per draw and ESS are the figures to
 compare. Output also goes to ``benchmarks/results/bench_bayes_geometry.txt``.
 
-    python benchmarks/studies/bench_bayes_geometry.py                 # 168 levels, 500 + 500 (minutes each)
-    python benchmarks/studies/bench_bayes_geometry.py --quick         # 20 levels, 40 + 40, to check it runs
+    python benchmarks/studies/bench_bayes_geometry.py   # 168 levels, 500 + 500 (minutes each)
+    python benchmarks/studies/bench_bayes_geometry.py --quick  # 20 levels, 40 + 40: does it run
 """
 
 from __future__ import annotations

@@ -13,9 +13,9 @@ This fits the package's predictor (one chain) on a Human table simulated from th
 prints the spectrum of ``L^T H L`` at a few posterior draws and, for the stiffest directions,
 the parameters they are made of (shares of ``|L v|`` summed per site).
 
-    python benchmarks/studies/bench_bayes_stiffness.py                        # 168 levels, 400 + 100
+    python benchmarks/studies/bench_bayes_stiffness.py   # 168 levels, 400 + 100
     python benchmarks/studies/bench_bayes_stiffness.py --residual-centre pilot --target-accept 0.95
-    python benchmarks/studies/bench_bayes_stiffness.py --quick                # 20 levels, to check it runs
+    python benchmarks/studies/bench_bayes_stiffness.py --quick   # 20 levels, to check it runs
 """
 
 from __future__ import annotations

@@ -16,7 +16,8 @@ run left unused, 0 for a failed run: how efficiently it passes): each agent's me
 standard error, the difference PPO - greedy with its standard error (runs are independent across
 agents), and how many levels each does better on. Levels are weighted by their runs.
 
-    python benchmarks/studies/bench_ppo_vs_greedy.py --greedy runs_greedy.parquet [MORE.parquet ...] \\
+    python benchmarks/studies/bench_ppo_vs_greedy.py \\
+        --greedy runs_greedy.parquet [MORE.parquet ...] \\
         [--ppo sbi_churn/data/benchmark/runs_ppo.parquet] [--band 28]
 """
 

@@ -21,7 +21,7 @@ every row present after each run, so a partial run still leaves honest partial r
     nice -n 10 python benchmarks/studies/sbc_population.py --replications 100   # the committed run
     python benchmarks/studies/sbc_population.py --replications 100 --scale-precision pilot \
         --out benchmarks/results/sbc_pilot                               # committed, 29 min
-    python benchmarks/studies/sbc_population.py --replications 2 --quick         # check that it runs
+    python benchmarks/studies/sbc_population.py --replications 2 --quick   # check that it runs
 
 ``--scale-precision pilot`` fits each replication with ``kappa_0`` (the observed levels'
 residual scale, see :func:`~sbi_churn.population.bayes_model.population_model`) set to the
