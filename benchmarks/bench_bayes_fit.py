@@ -75,7 +75,6 @@ def naive_model(features, pass_rate, churn_rate, players, grid=DEFAULT_GRID):
     psd = numpyro.sample("persistence_sd", dist.LogNormal(np.log(0.8), 0.5))
     bm = numpyro.sample("boredom_mean", dist.Beta(1.0, 30.0))
     bc = numpyro.sample("boredom_concentration", dist.LogNormal(np.log(20.0), 1.5))
-    h = numpyro.sample("background_hazard", dist.LogNormal(np.log(0.002), 1.0))
     z, w = grid.skill_nodes()
     skill = skill_sd * jnp.asarray(z)
     k = jnp.arange(grid.n_attempts, dtype=jnp.float32)
@@ -86,15 +85,12 @@ def naive_model(features, pass_rate, churn_rate, players, grid=DEFAULT_GRID):
         d_l, l = inputs
         p = jax.nn.sigmoid(skill[:, None] + g * k[None, :] - d_l)
         q = jnp.cumprod(1.0 - p, axis=-1)
-        # Pass at attempt k: the earlier ones failed and the player did not leave after them.
-        first = p * jnp.concatenate([jnp.ones_like(q[:, :1]), q[:, :-1]], axis=-1) * (1 - h) ** k
+        first = p * jnp.concatenate([jnp.ones_like(q[:, :1]), q[:, :-1]], axis=-1)
         inv = jnp.cumsum(first / (k + 1.0), axis=-1)
-        passed = jnp.cumsum(first, axis=-1)
         w_l = shares / shares.sum()
-        fail = jnp.sum(w_l * (1.0 - passed))
-        bored = alpha / (alpha + beta + l)
-        churn = fail + (1.0 - fail) * (h + bored - h * bored)
-        return w_l * passed, (jnp.sum(w_l * inv), churn)
+        fail = jnp.sum(w_l * q)
+        churn = fail + (1.0 - fail) * alpha / (alpha + beta + l)
+        return w_l * (1.0 - q), (jnp.sum(w_l * inv), churn)
 
     _, (mu_p, mu_c) = jax.lax.scan(step, w0, (d, jnp.arange(n_levels, dtype=jnp.float32)))
     mu_p, mu_c = jnp.clip(mu_p, 1e-6, 1 - 1e-6), jnp.clip(mu_c, 1e-6, 1 - 1e-6)

@@ -32,7 +32,6 @@ SCALARS = (
     "persistence_sd",
     "boredom_mean",
     "boredom_concentration",
-    "background_hazard",
     "pass_precision",
     "churn_precision",
 )

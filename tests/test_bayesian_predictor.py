@@ -204,9 +204,14 @@ def test_log_likelihood_from_stored_rates_equals_numpyro_rerunning_the_model(fit
         population_model, few, batch_ndims=2, **model.model_kwargs_
     )
     ours = model.log_likelihood()
-    # float32: the Beta-binomial's log-gamma terms of ~10^5 players cancel to ~1e-3 absolute.
+    # float32: the Beta-binomial's log-gamma terms of n ~ 10^5 players are ~10^6, where float32
+    # resolves 1/16; their differences cancel to ~1e-3, and their rounding stays within that.
+    from scipy.special import gammaln
+
+    n_max = float(np.max(model.model_kwargs_["players"]))
+    atol = float(np.spacing(np.float32(gammaln(n_max + 1))))
     for site, values in expected.items():
-        np.testing.assert_allclose(ours[site][:, :5], np.asarray(values), rtol=1e-4, atol=5e-3)
+        np.testing.assert_allclose(ours[site][:, :5], np.asarray(values), rtol=1e-4, atol=atol)
 
 
 def test_predict_before_fit_raises_not_fitted():

@@ -32,7 +32,6 @@ GLOBALS = {
     "persistence_sd": 0.8,
     "boredom_mean": 0.03,
     "boredom_concentration": 20.0,
-    "background_hazard": 0.002,
     "churn_precision": 300.0,
 }
 

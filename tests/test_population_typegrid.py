@@ -24,8 +24,6 @@ SETTINGS = {
     "typical": (PopulationParams(1.0, 0.2, 6.0, 0.8, 0.02, 40.0), 0.0, 1.0),
     "impatient": (PopulationParams(0.6, 0.05, 1.5, 1.2, 0.10, 3.0), -1.0, 0.7),
     "persistent": (PopulationParams(1.5, 0.5, 15.0, 0.5, 0.005, 200.0), 1.5, 1.5),
-    # Players who also leave after any attempt (reasons outside the game).
-    "hazard": (PopulationParams(1.0, 0.2, 8.0, 0.8, 0.01, 40.0, background_hazard=0.01), 0.5, 1.0),
 }
 
 

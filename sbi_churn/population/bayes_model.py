@@ -15,7 +15,6 @@ them) and telemetry on a subset ``O`` of the levels::
     persistence_sd        ~ LogNormal(log 0.8, 0.5)
     boredom_mean          ~ Beta(1, 30)
     boredom_concentration ~ LogNormal(log 20, 1.5)
-    background_hazard     ~ LogNormal(log 0.002, 1)
 
     (pass_l, churn_l) = level_rates(d, population)     the exact mean field (typegrid.py)
 
@@ -126,11 +125,6 @@ Why these priors:
   a pass is rare, as the 0.3 %-5 % churn rates of released games show.
 * ``boredom_concentration``: LogNormal(log 20, 1.5) covers near-homogeneous boredom (large) and
   a few easily bored players who leave early (small).
-* ``background_hazard``: LogNormal(log 0.002, 1): players leave after an attempt for reasons
-  outside the game at about 0.03 %-1.4 % per attempt (two prior sd). Without it every churned
-  player must have been bored by a pass or have run out of persistence, so the model explains a
-  level's churn floor by boredom and its hard-level churn by persistence alone; the hazard
-  grows with the attempts a level takes, which neither of the others does.
 * ``pass_precision`` / ``churn_precision``: the population model is an approximation, so its
   misfit is learned; the prior medians (misfit sd about 0.05 on a pass rate of 0.5 and 0.008 on
   a churn rate of 0.02) with 1.5 log-units of spread let the data decide.
@@ -171,7 +165,6 @@ POPULATION_SITES = (
     "persistence_sd",
     "boredom_mean",
     "boredom_concentration",
-    "background_hazard",
 )
 """The population parameters, in :class:`PopulationParams` order."""
 
@@ -250,7 +243,6 @@ def population_params(values: dict) -> PopulationParams:
         persistence_sd=values["persistence_sd"],
         boredom_mean=values["boredom_mean"],
         boredom_concentration=values["boredom_concentration"],
-        background_hazard=values["background_hazard"],
     )
 
 
@@ -439,7 +431,6 @@ def sample_population(skill_sd) -> PopulationParams:
         boredom_concentration=numpyro.sample(
             "boredom_concentration", dist.LogNormal(np.log(20.0), 1.5)
         ),
-        background_hazard=numpyro.sample("background_hazard", dist.LogNormal(np.log(0.002), 1.0)),
     )
 
 
@@ -479,7 +470,6 @@ TRUE_PARAMS = {
     "persistence_sd": 0.8,
     "boredom_mean": 0.02,
     "boredom_concentration": 30.0,
-    "background_hazard": 0.002,
     "pass_precision": 150.0,
     "churn_precision": 500.0,
 }

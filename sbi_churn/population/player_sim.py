@@ -5,11 +5,8 @@ Each of ``n_players`` players draws its type once at level 1: skill ``s ~ N(0, s
 which is the mean field's own skill distribution), persistence ``m`` from
 :func:`persistence_pmf`, boredom ``b ~ Beta(alpha, beta)``. On each level every remaining
 player attempts until it passes or has failed ``m + 1`` times; attempt ``k`` passes with
-probability ``sigmoid((s + g (k-1) - d_l) / t)``. After every attempt a player leaves with the
-background hazard ``h``: each player draws, per level, the attempt ``G ~ Geometric(h)`` after
-which it would leave, and passes only if that is not before its passing attempt. A player that
-fails out or leaves churns; one that passes churns with probability ``b``; everyone else goes
-on to the next level. Nothing here is
+probability ``sigmoid((s + g (k-1) - d_l) / t)``. A player that fails out churns; one that passes
+churns with probability ``b``; everyone else goes on to the next level. Nothing here is
 mean-field: boredom is a per-player draw, so the test that these counts match
 :func:`~sbi_churn.population.typegrid.level_rates` also checks the closed-form boredom of
 survivors.
@@ -43,7 +40,7 @@ class PlayerSimulation:
     passed:
         Players who passed it.
     churned:
-        Players who stopped after it (failed out, left, or bored after passing).
+        Players who stopped after it (failed out, or bored after passing).
     inv_attempts_sum, inv_attempts_sq_sum:
         Sums over the level's players of ``x = 1{pass} / attempts`` and of ``x^2``.
     """
@@ -142,14 +139,8 @@ def simulate_players(
             attempts[trying[win]] = k + 1
             go_on = ~win & (m[trying] > k)
             trying, q = trying[go_on], q[go_on]
-        if p.background_hazard > 0:
-            leave_after = rng.geometric(p.background_hazard, n)  # G: attempts before leaving
-            attempts[leave_after < attempts] = 0  # left after a failed attempt
-            left = leave_after == attempts  # left right after the passing attempt
-        else:
-            left = np.zeros(n, dtype=bool)
         by_attempts = np.bincount(attempts, minlength=inv_k.size)
-        churn = (attempts == 0) | left | (v < b)
+        churn = (attempts == 0) | (v < b)
         counts[:, level] = (
             n,
             n - by_attempts[0],

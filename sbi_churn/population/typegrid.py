@@ -10,17 +10,13 @@ a pass), all independent at level 1. On level ``l`` of difficulty ``d_l`` the ``
     p_k = sigmoid((s + g (k - 1) - d_l) / t),
 
 ``g`` the within-level learning per failed attempt and ``t`` the attempt noise (fixed to 1: it
-sets the unit of skill and difficulty, which are only identified up to that scale). After every
-attempt, passed or failed, a player leaves the game with the *background hazard* ``h`` (reasons
-outside the game). A type that tolerates ``m`` failures makes at most ``m + 1`` attempts, so
-with ``Q_k = prod_{j<=k} (1 - p_j)`` and ``r = 1 - h``
+sets the unit of skill and difficulty, which are only identified up to that scale). A type that
+tolerates ``m`` failures makes at most ``m + 1`` attempts, so with ``Q_k = prod_{j<=k} (1 - p_j)``
 
-    P(pass)             = sum_{k<=m+1} (Q_{k-1} - Q_k) r^(k-1)
-    E[1/attempts 1{pass}] = sum_{k<=m+1} (Q_{k-1} - Q_k) r^(k-1) / k
-    1 - P(pass)         = Q_{m+1} r^m + h sum_{k<=m} Q_k r^(k-1)   (failed out, or left)
-    P(churn)            = 1 - P(pass) r (1 - b),        survival  S = P(pass) r (1 - b),
-
-which for ``h = 0`` is ``P(pass) = 1 - Q_{m+1}`` and ``P(churn) = Q_{m+1} + P(pass) b``.
+    P(pass)             = 1 - Q_{m+1}
+    E[1/attempts 1{pass}] = sum_{k<=m+1} p_k Q_{k-1} / k
+    P(fail out)         = Q_{m+1}
+    P(churn)            = P(fail out) + P(pass) b,      survival  S = P(pass) (1 - b).
 
 The sums over ``k`` are cumulative sums along the attempt axis, and the persistence axis *is* the
 attempt axis (``m`` failures tolerated reads entry ``m``), so one pass over a
@@ -30,13 +26,11 @@ Who plays level ``l``: the share of type ``(s, m, b)`` is ``w0 * prod_{j<l} S_j`
 enters every survival factor as ``(1 - b)``, the share factorises into a ``(s, m)`` part
 ``w0(s, m) prod_{j<l} P_j(pass | s, m)`` and a boredom part ``pi(b) (1 - b)^(l-1)``: survivors at
 level ``l`` have boredom ``Beta(alpha, beta + l - 1)`` whatever their skill and persistence, with
-mean ``alpha / (alpha + beta + l - 1)``. The factor ``r`` is common to every type too, so the
-grid is skill x persistence only, the churn rate is
+mean ``alpha / (alpha + beta + l - 1)``. So the grid is skill x persistence only, the churn rate is
 
-    churn_l = F_l + (1 - F_l) (h + b_l - h b_l),   b_l = alpha / (alpha + beta + l - 1),
+    churn_l = F_l + (1 - F_l) alpha / (alpha + beta + l - 1),   F_l = E_l[P(fail out)],
 
-with ``F_l = E_l[1 - P(pass)]`` the share of the level's players who do not pass, and the
-survivor shares are an exclusive cumulative sum of ``log P(pass)`` along the level axis,
+and the survivor shares are an exclusive cumulative sum of ``log P(pass)`` along the level axis,
 normalised per level with a log-sum-exp: no Python loop and no scan over levels. Skill is
 integrated by Gauss-Hermite quadrature (``n_skill`` nodes, probabilists' form).
 
@@ -87,8 +81,6 @@ class PopulationParams(NamedTuple):
     boredom_concentration:
         ``alpha + beta``: how alike players are in boredom; small values mean the easily bored
         leave early and boredom among survivors falls fast with the level index.
-    background_hazard:
-        ``h``: probability of leaving the game after any attempt, for reasons outside it.
     temperature:
         ``t``: attempt noise; fixed to 1 by the Bayesian model (scale identification).
     """
@@ -99,7 +91,6 @@ class PopulationParams(NamedTuple):
     persistence_sd: float
     boredom_mean: float
     boredom_concentration: float
-    background_hazard: float = 0.0
     temperature: float = 1.0
 
 
@@ -181,8 +172,7 @@ def level_rates(difficulty, params: PopulationParams, grid: TypeGrid = DEFAULT_G
     -------
     dict of arrays of shape ``(n_levels,)``:
         ``pass_rate`` (mean ``1/attempts``, 0 if never passed), ``churn_rate``, ``p_pass``
-        (share of players who pass), ``p_fail_out`` (share who do not: they failed every
-        attempt their persistence allows, or left after a failed attempt),
+        (share of players who pass), ``p_fail_out`` (share who exhaust their persistence),
         ``boredom`` (mean boredom of the level's players), ``retention`` (share of starting
         players still playing after the level, ``prod_{j<=l} (1 - churn_j)``).
     """
@@ -206,20 +196,8 @@ def level_rates(difficulty, params: PopulationParams, grid: TypeGrid = DEFAULT_G
     q_before = jnp.concatenate([jnp.ones_like(q[:, :1]), q[:, :-1]], axis=1)  # Q_{k-1}
     upto = jnp.asarray(np.tril(np.ones((grid.n_attempts, grid.n_attempts))), dtype=dtype)
     # inv_pass[s, m, l] = sum_{k <= m} (Q_{k-1} - Q_k) / k = E[1/A 1{pass} | m]
-    # Passing at attempt k: every earlier attempt failed and was not followed by leaving.
-    hazard = params.background_hazard
-    stay = ((1.0 - hazard) ** attempt)[:, None]  # r^(k-1)
-    pass_at = (q_before - q) * stay
-    # p_pass_type[s, m, l] = P(pass | m), inv_pass[s, m, l] = E[1/A 1{pass} | m]: sums over k <= m
-    p_pass_type = jnp.einsum("mk,skl->sml", upto, pass_at)
-    inv_pass = jnp.einsum("mk,skl->sml", upto, pass_at / (attempt + 1.0)[:, None])
-    log_pass = jnp.log(jnp.maximum(p_pass_type, 1e-30))
-    # 1 - P(pass | m) without the cancellation of 1 - p on easy levels: failing all m + 1
-    # attempts, or leaving after a failed attempt k <= m,
-    #   Q_{m+1} r^m + h sum_{k<=m} Q_k r^(k-1).
-    failed = q * stay
-    before = jnp.asarray(np.tril(np.ones((grid.n_attempts, grid.n_attempts)), -1), dtype=dtype)
-    not_passed = failed + hazard * jnp.einsum("mk,skl->sml", before, failed)
+    inv_pass = jnp.einsum("mk,skl->sml", upto, (q_before - q) / (attempt + 1.0)[:, None])
+    log_pass = jnp.log1p(-jnp.minimum(q, 1.0 - 1e-7))
     # Survivor shares: exclusive sum of log P(pass) over earlier levels j < l.
     earlier = jnp.asarray(np.triu(np.ones((n_levels, n_levels)), 1), dtype=dtype)
     log_surv = log_pass @ earlier
@@ -233,13 +211,12 @@ def level_rates(difficulty, params: PopulationParams, grid: TypeGrid = DEFAULT_G
     w = w0 * jnp.exp(log_surv)
     w = w / jnp.sum(w, axis=(0, 1), keepdims=True)
     pass_rate = jnp.sum(w * inv_pass, axis=(0, 1))
-    p_fail_out = jnp.sum(w * not_passed, axis=(0, 1))
-    p_pass = 1.0 - p_fail_out
+    p_fail_out = jnp.sum(w * q, axis=(0, 1))
     alpha, beta = boredom_params(params.boredom_mean, params.boredom_concentration)
     level_index = jnp.arange(n_levels, dtype=difficulty.dtype)  # l - 1
     boredom = alpha / (alpha + beta + level_index)
-    # 1 - r (1 - b) = h + b - h b: the chance that a player who passed leaves.
-    churn_rate = p_fail_out + p_pass * (hazard + boredom - hazard * boredom)
+    p_pass = 1.0 - p_fail_out
+    churn_rate = p_fail_out + p_pass * boredom
     retention = jnp.cumprod(1.0 - churn_rate)
     return {
         "pass_rate": pass_rate,

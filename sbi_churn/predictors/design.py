@@ -14,12 +14,10 @@ easy levels, and new content is harder) gets a tiny sd, so a new level's covaria
 **Screening.** A feature that takes (nearly) one value on the released levels carries no
 information about them: its coefficient is its prior, and any new level where it moves gets an
 arbitrary difficulty shift. Such a feature is dropped from the design, with one warning naming
-it. The rule: a feature is kept when at least
-
-    k = max(MIN_VARYING_LEVELS, ceil(MIN_VARYING_SHARE * |R|))
-
-released levels differ from its most common released value (3 levels and 5 %: 7 of 134). A
-feature with fewer informative levels is, for a regression, a handful of leverage points.
+it. The rule: a feature is kept when at least ``MIN_VARYING_LEVELS`` (3) released levels differ
+from its most common released value. With one or two such levels its coefficient rests on
+one or two leverage points; a few more can carry real signal, e.g. a best-run feature below 1
+only on the released spike levels, which then marks the new spikes.
 
 **Extrapolation.** A level whose covariate lies outside the released range widened by
 ``EXTRAPOLATION_MARGIN`` of its width on each side,
@@ -32,7 +30,6 @@ and the predictors put them in an ``extrapolated`` column of their predictions.
 
 from __future__ import annotations
 
-import math
 import warnings
 
 import numpy as np
@@ -43,13 +40,11 @@ from ..tables.errors import SbiChurnError, SbiChurnWarning
 __all__ = [
     "EXTRAPOLATION_MARGIN",
     "MIN_VARYING_LEVELS",
-    "MIN_VARYING_SHARE",
     "ReleasedDesign",
     "UninformativeFeatureWarning",
 ]
 
 MIN_VARYING_LEVELS = 3
-MIN_VARYING_SHARE = 0.05
 EXTRAPOLATION_MARGIN = 0.1
 
 
@@ -69,7 +64,7 @@ class ReleasedDesign:
         """Fit on a Features table indexed by level and the released levels' index."""
         names = [str(c) for c in features.columns]
         x = features.loc[released].to_numpy(dtype=float)
-        need = max(MIN_VARYING_LEVELS, math.ceil(MIN_VARYING_SHARE * len(x)))
+        need = MIN_VARYING_LEVELS
         varying = np.array([_off_mode_count(x[:, j]) for j in range(x.shape[1])], dtype=int)
         self.feature_names_ = names
         self.kept_ = varying >= need
