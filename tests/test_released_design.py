@@ -164,3 +164,17 @@ def test_the_report_names_dropped_features_and_extrapolated_levels(world):
     text = "\n".join(design_notes(model, model.predict(table)))
     assert "Left out of the fit: `best_run`" in text
     assert "Extrapolated: 1 level(s)" in text and f"{N_LEVELS} (x1)" in text
+
+
+def test_the_cli_prints_each_package_warning_once(capsys):
+    from sbi_churn.cli import _WarningPrinter
+
+    show = _WarningPrinter()
+    for _ in range(2):  # e.g. the Bayesian and the baseline predictor fitting the same design
+        show(
+            UninformativeFeatureWarning("feature 'x' is left out"),
+            UninformativeFeatureWarning,
+            "f.py",
+            1,
+        )
+    assert capsys.readouterr().err == "Warning: feature 'x' is left out\n"

@@ -68,19 +68,27 @@ class _LazyGroup(click.Group):
     def invoke(self, ctx: click.Context):
         try:
             with warnings.catch_warnings():
-                warnings.showwarning = _show_warning
+                warnings.showwarning = _WarningPrinter()
                 return super().invoke(ctx)
         except SbiChurnError as exc:
             # Errors meant for people: one line, no traceback.
             raise click.ClickException(str(exc)) from None
 
 
-def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
-    """The package's own warnings as one ``Warning:`` line on stderr, others as Python would."""
-    if issubclass(category, SbiChurnWarning):
-        click.echo(f"Warning: {message}", err=True)
-    else:
-        click.echo(warnings.formatwarning(message, category, filename, lineno, line), err=True)
+class _WarningPrinter:
+    """The package's own warnings as one ``Warning:`` line on stderr, each message once (every
+    predictor of a command fits the same design and would repeat its warning); others as
+    Python prints them."""
+
+    def __init__(self) -> None:
+        self.seen: set[str] = set()
+
+    def __call__(self, message, category, filename, lineno, file=None, line=None) -> None:
+        if not issubclass(category, SbiChurnWarning):
+            click.echo(warnings.formatwarning(message, category, filename, lineno, line), err=True)
+        elif str(message) not in self.seen:
+            self.seen.add(str(message))
+            click.echo(f"Warning: {message}", err=True)
 
 
 def _version() -> str:
