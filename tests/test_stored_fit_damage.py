@@ -175,10 +175,13 @@ def test_a_posterior_changed_after_the_fit_is_refused(fit_copy, tmp_path):
     """Still valid netCDF, but not the draws stored with the fit: the checksum says so."""
     root, fit = fit_copy
     obj = azc.load(fit / "posterior.nc")
-    post = azc.group(obj, "posterior")
-    post["difficulty_coef"] = post["difficulty_coef"] + 1.0
+    # Rebuilt from its groups: a group of an ArviZ 1.x DataTree is a copy, not a view.
+    parts = {name: azc.group(obj, name) for name in azc.groups(obj)}
+    post = parts["posterior"] = parts["posterior"].assign(
+        difficulty_coef=parts["posterior"]["difficulty_coef"] + 1.0
+    )
     (fit / "posterior.nc").unlink()
-    azc.save(obj, fit / "posterior.nc")
+    azc.save(azc._assemble(parts), fit / "posterior.nc")
     stored_coef = azc.group(azc.load(fit / "posterior.nc"), "posterior")["difficulty_coef"]
     assert np.allclose(stored_coef, post["difficulty_coef"])  # readable, and changed
     assert "posterior.nc: does not match model.json" in predict_error(root, fit, tmp_path)
