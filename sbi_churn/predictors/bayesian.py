@@ -379,10 +379,12 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         import jax
 
         from ..population.bayes_model import GLOBAL_SITES
-        from .chains import stuck_chain_message, stuck_chains
+        from .chains import stuck_chain_headline, stuck_chains
 
-        globals_ = {k: self.draws_[k] for k in GLOBAL_SITES}
-        stuck = stuck_chains(globals_) if self.num_samples > 1 else []
+        def stuck_now() -> list[int]:
+            return stuck_chains({k: self.draws_[k] for k in GLOBAL_SITES})
+
+        stuck = stuck_now() if self.num_samples > 1 else []
         if not stuck:
             return
         n = self.num_chains
@@ -396,9 +398,9 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
                 for name, values in new.items():
                     store[name][chain] = values[0]
         self.rerun_chains_ = stuck
-        self.stuck_chains_ = stuck_chains({k: self.draws_[k] for k in GLOBAL_SITES})
+        self.stuck_chains_ = stuck_now()
         moved = [c for c in stuck if c not in self.stuck_chains_]
-        message = stuck_chain_message(stuck, n).split(": all")[0]
+        message = stuck_chain_headline(stuck, n)
         outcome = (
             "it was rerun once from a new start and moved"
             if not self.stuck_chains_

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["stuck_chain_message", "stuck_chains"]
+__all__ = ["stuck_chain_headline", "stuck_chain_message", "stuck_chains"]
 
 
 def stuck_chains(posterior: Any, var_names: list[str] | None = None) -> list[int]:
@@ -42,12 +42,17 @@ def _chain_draw_array(values: Any) -> np.ndarray:
     return np.asarray(values)
 
 
+def stuck_chain_headline(chains: list[int], n_chains: int) -> str:
+    """Which chains did not move, e.g. ``chain 2 of 0-3 did not move``."""
+    who = "chain" if len(chains) == 1 else "chains"
+    return f"{who} {', '.join(str(c) for c in chains)} of 0-{n_chains - 1} did not move"
+
+
 def stuck_chain_message(chains: list[int], n_chains: int) -> str:
     """Plain words for chains that did not move, e.g. ``chain 2 of 0-3 did not move: ...``."""
-    one = len(chains) == 1
-    who, its = ("chain", "its") if one else ("chains", "their")
+    its = "its" if len(chains) == 1 else "their"
     return (
-        f"{who} {', '.join(str(c) for c in chains)} of 0-{n_chains - 1} did not move: all "
+        f"{stuck_chain_headline(chains, n_chains)}: all "
         f"{its} draws are the same, so {its} warm-up failed (the step size collapsed) and "
         f"{its} draws are not a sample of the posterior; the R-hat and ESS figures follow "
         "from it. Refit with another --seed; if it happens again, the sampler's start lies "
