@@ -70,3 +70,4 @@ nav:
           - Virtual-human benchmark: reference/api/benchmark.md
           - The game: reference/api/env.md
           - The AI players: reference/api/agents.md
+          - Worker processes: reference/api/parallel.md

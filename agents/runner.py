@@ -10,8 +10,9 @@ contract and written to ``out`` (CSV or Parquet).
 Each run's seed comes from ``(level, agent, run)`` alone (:func:`run_seed`), so a table does not
 depend on the number of workers, on the backend, or on which runs were resumed.
 
-Backends: ``"local"`` (a process pool on this machine; 1 worker plays in this process) and
-``"ray"`` (one Ray task per chunk, on a local or remote cluster; see :mod:`.ray_backend`).
+Backends: ``"local"`` (a process pool on this machine, :func:`sbi_churn.parallel.run_tasks`;
+1 worker plays in this process) and ``"ray"`` (one Ray task per chunk, on a local or remote
+cluster; see :mod:`.ray_backend`).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from sbi_churn.parallel import run_tasks
 from sbi_churn.tables import RUNS, validate_runs
 from sbi_churn.tables.errors import SbiChurnError
 from sbi_churn.tables.io import write_table
@@ -165,22 +167,12 @@ def plan_chunks(
 def run_local(
     spec: AgentSpec, chunks: list[Chunk], on_done: Callable[[list[dict]], None], workers: int
 ) -> None:
-    """Play ``chunks`` in a pool of ``workers`` processes (1: in this process)."""
-    if workers <= 1:
-        for chunk in chunks:
-            on_done(play_chunk(spec, chunk.level, chunk.runs))
-        return
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    """Play ``chunks`` in a pool of ``workers`` processes (1: in this process).
 
-    pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"))
-    try:
-        futures = [pool.submit(play_chunk, spec, c.level, c.runs) for c in chunks]
-        for future in as_completed(futures):
-            on_done(future.result())
-    finally:
-        # On Ctrl-C or an error: drop what has not started, keep what is saved.
-        pool.shutdown(wait=True, cancel_futures=True)
+    On Ctrl-C or an error the chunks not yet started are dropped; every chunk handed to
+    ``on_done`` is already saved.
+    """
+    run_tasks(play_chunk, [(spec, c.level, c.runs) for c in chunks], workers, on_done)
 
 
 def playtest(

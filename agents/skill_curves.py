@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -28,6 +27,7 @@ from sbi_churn.env import BlastGame, Level
 from sklearn.isotonic import IsotonicRegression
 from tqdm.auto import tqdm
 
+from ..parallel import run_tasks
 from ..tables.errors import SbiChurnError
 from ..tables.io import write_table
 from ..virtual_humans.cohort import SkillCurves
@@ -119,19 +119,11 @@ def estimate_skill_curves(
         unit="level",
         disable=not progress,
     )
-    if workers <= 1:
-        for n in todo:
-            _play_to_file(levels[n - 1], n, settings, paths[n])
-            bar.update()
-    else:
-        with ProcessPoolExecutor(max_workers=min(workers, os.cpu_count() or 1)) as pool:
-            futures = [
-                pool.submit(_play_to_file, levels[n - 1], n, settings, paths[n]) for n in todo
-            ]
-            for future in as_completed(futures):
-                future.result()
-                bar.update()
-    bar.close()
+    tasks = [(levels[n - 1], n, settings, paths[n]) for n in todo]
+    try:
+        run_tasks(_play_to_file, tasks, min(workers, os.cpu_count() or 1), lambda _: bar.update())
+    finally:
+        bar.close()
     return pd.concat([pd.read_csv(paths[n]) for n in sorted(paths)], ignore_index=True)
 
 

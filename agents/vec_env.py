@@ -6,6 +6,12 @@ moves") that any process can turn into an environment for a given level. :class:
 resets each one when its episode ends with a level sampled from the training levels, so one
 policy trains across the ladder (the default) or on one level (the paper's per-level policies).
 
+The subprocesses are a :class:`~sbi_churn.parallel.WorkerGroup`, each stepping its slice of the
+environments one after the other. Gymnasium's ``AsyncVectorEnv`` would not do: it starts one
+process per environment (PPO's 10 environments on a 2-core machine), wants a ``gymnasium.Env``
+with declared spaces (a game registered in :mod:`~sbi_churn.agents.games`, like the tests' toy
+game, need not have them).
+
 Each step returns stacked arrays: ``obs`` (dict of ``(n_envs, ...)``), ``reward (n_envs,)``,
 ``done (n_envs,)`` (the episode ended with this step; the returned observation then already
 belongs to the next episode), ``mask (n_envs, n_actions)`` and a list of finished-episode
@@ -14,11 +20,13 @@ records ``{"level", "return", "passed", "moves_used", "move_budget", "length"}``
 
 from __future__ import annotations
 
-import multiprocessing as mp
+import itertools
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
+
+from sbi_churn.parallel import WorkerGroup
 
 __all__ = ["EnvSpec", "VecEnv"]
 
@@ -112,23 +120,6 @@ class _Group:
         return tuple(list(x) for x in zip(*out, strict=True))
 
 
-def _worker(conn, spec: EnvSpec, levels: list[int], seeds: list[int]) -> None:
-    group = _Group(spec, levels, seeds)
-    try:
-        while True:
-            cmd, data = conn.recv()
-            if cmd == "reset":
-                conn.send(group.reset())
-            elif cmd == "step":
-                conn.send(group.step(data))
-            else:
-                break
-    except (EOFError, KeyboardInterrupt):
-        pass
-    finally:
-        conn.close()
-
-
 class VecEnv:
     """``n_envs`` environments in ``n_workers`` subprocesses (0: all in this process).
 
@@ -151,52 +142,31 @@ class VecEnv:
         self.n_envs = n_envs
         seeds = [int(s) for s in np.random.SeedSequence(seed).generate_state(n_envs)]
         self.local: _Group | None = None
-        self.pipes: list[Any] = []
-        self.procs: list[Any] = []
+        self.workers: WorkerGroup | None = None
+        self.slices = np.array_split(np.arange(n_envs), max(1, min(n_workers, n_envs)))
         if n_workers <= 0:
             self.local = _Group(spec, list(levels), seeds)
-            return
-        ctx = mp.get_context("spawn")  # no fork of a process that holds torch threads
-        for chunk in np.array_split(np.arange(n_envs), min(n_workers, n_envs)):
-            parent, child = ctx.Pipe()
-            proc = ctx.Process(
-                target=_worker,
-                args=(child, spec, list(levels), [seeds[i] for i in chunk]),
-                daemon=True,
+        else:
+            self.workers = WorkerGroup(
+                _Group, [(spec, list(levels), [seeds[i] for i in part]) for part in self.slices]
             )
-            proc.start()
-            child.close()
-            self.pipes.append((parent, chunk))
-            self.procs.append(proc)
+
+    def _call(self, method: str, per_slice: list[tuple]) -> list[list]:
+        """``method`` of every slice's group, the lists it answers joined in environment order."""
+        if self.local is not None:
+            parts = [getattr(self.local, method)(*args) for args in per_slice]
+        else:
+            parts = self.workers.call(method, per_slice)
+        return [list(itertools.chain.from_iterable(c)) for c in zip(*parts, strict=True)]
 
     def reset(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
-        if self.local is not None:
-            obs, masks = self.local.reset()
-        else:
-            for pipe, _ in self.pipes:
-                pipe.send(("reset", None))
-            obs, masks = [], []
-            for pipe, _ in self.pipes:
-                o, m = pipe.recv()
-                obs += o
-                masks += m
+        obs, masks = self._call("reset", [()] * len(self.slices))
         return _stack(obs), np.stack(masks)
 
     def step(self, actions: np.ndarray):
         """Step every environment; see the module docstring for what comes back."""
-        if self.local is not None:
-            obs, rewards, dones, masks, finished = self.local.step(actions)
-        else:
-            for pipe, chunk in self.pipes:
-                pipe.send(("step", actions[chunk]))
-            obs, rewards, dones, masks, finished = [], [], [], [], []
-            for pipe, _ in self.pipes:
-                o, r, d, m, f = pipe.recv()
-                obs += o
-                rewards += r
-                dones += d
-                masks += m
-                finished += f
+        per_slice = [(actions[part],) for part in self.slices]
+        obs, rewards, dones, masks, finished = self._call("step", per_slice)
         return (
             _stack(obs),
             np.asarray(rewards, dtype=np.float32),
@@ -206,13 +176,5 @@ class VecEnv:
         )
 
     def close(self) -> None:
-        for pipe, _ in self.pipes:
-            try:
-                pipe.send(("close", None))
-            except (BrokenPipeError, OSError):
-                pass
-        for proc in self.procs:
-            proc.join(timeout=5)
-            if proc.is_alive():
-                proc.terminate()
-        self.pipes, self.procs = [], []
+        if self.workers is not None:
+            self.workers.close()

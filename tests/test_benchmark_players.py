@@ -67,7 +67,7 @@ def test_higher_skill_is_greedier_on_the_utility():
     assert entropy(high) < entropy(low)
 
 
-def test_skill_curves_resume_and_are_monotone(tmp_path):
+def test_skill_curves_resume_do_not_depend_on_the_workers_and_are_monotone(tmp_path):
     levels = [_level(move_limit=4), _level(move_limit=8)]
     settings = CurveSettings(skills=(-2.0, 0.0, 2.0), episodes=3, fidelity="full")
     plays = estimate_skill_curves(levels, tmp_path, settings, progress=False)
@@ -77,6 +77,8 @@ def test_skill_curves_resume_and_are_monotone(tmp_path):
     again = estimate_skill_curves(levels, tmp_path, settings, progress=False)
     assert (tmp_path / "plays_level_001.csv").read_bytes() == first
     pd.testing.assert_frame_equal(again, plays)  # seeds depend on (level, skill, episode) only
+    pooled = estimate_skill_curves(levels, tmp_path / "pooled", settings, workers=2, progress=False)
+    pd.testing.assert_frame_equal(pooled, plays)  # and not on the number of worker processes
     curves = curves_from_plays(plays)
     assert curves.pass_probability.shape == (2, 3)
     assert np.all(np.diff(curves.pass_probability, axis=1) >= 0)

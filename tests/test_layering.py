@@ -8,14 +8,16 @@ import counts, the lazy ones inside functions included. The checks:
   imports neither ``sbi_churn.env`` nor ``sbi_churn.agents``.
 - A core stage imports only earlier stages (and itself), in the order of :data:`STAGES`::
 
-      tables < features < population < predictors < inference < plots
-             < worlds, virtual_humans < studies < reports < cli
+      parallel < tables < features < population < predictors < inference < plots
+               < worlds, virtual_humans < studies < reports < cli
 
+  ``parallel`` (worker processes, :mod:`sbi_churn.parallel`) comes first: it imports nothing
+  of ``sbi_churn``, and any stage may share its work out over processes with it.
   ``plots`` comes right after ``inference`` because its figures take tables and ArviZ
   objects only, and both the benchmark's data card (``virtual_humans``) and the reports draw
   them. Stages of the same rank (``worlds``, ``virtual_humans``) do not import each other.
   The package root (``sbi_churn/__init__.py``, which re-exports the tables' readers) ranks with
-  ``tables``'s users: any stage but ``tables`` may import it.
+  ``tables``'s users: any stage but ``parallel`` and ``tables`` may import it.
 - ``sbi_churn.env`` imports nothing of ``sbi_churn`` but itself and ``sbi_churn.tables`` (its
   errors); ``sbi_churn.agents`` imports anything but ``sbi_churn.cli``; the CLI imports anything.
 - No import cycles between modules: an import edge goes to the module named (``from pkg import
@@ -34,6 +36,7 @@ REPO = Path(__file__).resolve().parents[1]
 FOLDERS = {"sbi_churn": "sbi_churn", "agents": "sbi_churn.agents", "env": "sbi_churn.env"}
 #: The core's stages in data-flow order; a stage may import the stages before it.
 STAGES: list[tuple[str, ...]] = [
+    ("parallel",),
     ("tables",),
     ("features",),
     ("population",),
@@ -136,7 +139,7 @@ def _allowed(source: str, target: str) -> bool:
     if s == "agents":
         return t != "cli"
     if t == "root":
-        return s != "tables"
+        return s not in ("parallel", "tables")
     if s == "root":
         return t == "tables"
     return t in RANK and RANK[t] < RANK[s]

@@ -5,7 +5,8 @@ of its own (:class:`~sbi_churn.population.paper_simulation.PopulationSimulator` 
 whose dice are common to all the candidates it simulates), minimising the loss
 :class:`PopulationLoss`. The seeds' strategies advance in lockstep: each round, every running
 strategy asks for a generation, and the union of the candidates is simulated in one batch per
-seed and cohort, shared out over ``n_jobs`` processes (this one and ``n_jobs - 1`` workers).
+seed and cohort, shared out over ``n_jobs`` processes (this one and a
+:class:`~sbi_churn.parallel.WorkerGroup` of ``n_jobs - 1`` workers, each keeping its cohorts).
 Every candidate's loss is the same in whichever batch or process it is simulated, and each
 strategy draws its samples from a random state of its own, so the fits equal those of the
 seeds one after another, whatever ``n_jobs``.
@@ -16,14 +17,12 @@ from __future__ import annotations
 import contextlib
 import itertools
 import os
-import pickle
-import subprocess
-import sys
 import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
+from ..parallel import WorkerGroup
 from ..population.paper_simulation import PopulationParams, PopulationSimulator
 
 __all__ = ["PopulationLoss", "fit_seeds", "n_workers"]
@@ -86,80 +85,6 @@ class _Evaluator:
         return out
 
 
-class _Workers:
-    """``n`` worker processes, each an :class:`_Evaluator`, spoken to by pickles over pipes.
-
-    Started as ``python -c``, not by multiprocessing: its "spawn" would re-run the caller's
-    script in every worker (unless guarded by ``if __name__ == "__main__"``), and "fork" would
-    copy the caller's threads (JAX, BLAS) in whatever state they were.
-    """
-
-    def __init__(self, loss: PopulationLoss, n: int) -> None:
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
-        for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-            env.setdefault(name, "1")  # one core per process
-        command = [sys.executable, "-c", _SERVE]
-        self.processes = []
-        for _ in range(n):
-            process = subprocess.Popen(
-                command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env
-            )
-            self.processes.append(process)
-            self._send(process, loss)
-
-    @staticmethod
-    def _send(process, message) -> None:
-        pickle.dump(message, process.stdin)
-        process.stdin.flush()
-
-    def start(self, shares: list[list]) -> None:
-        """Hand worker ``i`` the jobs ``shares[i]``."""
-        for process, share in zip(self.processes, shares, strict=True):
-            self._send(process, share)
-
-    def results(self) -> list[list[float]]:
-        """The workers' losses, in the order of the shares handed out."""
-        out = []
-        for process in self.processes:
-            try:
-                ok, value = pickle.load(process.stdout)
-            except EOFError:
-                raise RuntimeError(f"a worker process exited (code {process.wait()})") from None
-            if not ok:
-                raise value
-            out.append(value)
-        return out
-
-    def close(self) -> None:
-        for process in self.processes:
-            with contextlib.suppress(OSError):
-                self._send(process, None)
-                process.stdin.close()
-        for process in self.processes:
-            try:
-                process.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
-
-
-_SERVE = "from sbi_churn.predictors.extended_cma import _serve; _serve()"
-
-
-def _serve() -> None:
-    """A worker of :class:`_Workers`: read jobs, write ``(True, losses)`` or the exception."""
-    stdin, stdout = sys.stdin.buffer, sys.stdout.buffer
-    sys.stdout = sys.stderr  # stray prints must not corrupt the pickles
-    evaluate = _Evaluator(pickle.load(stdin))
-    while (jobs := pickle.load(stdin)) is not None:
-        try:
-            reply = (True, evaluate(jobs))
-        except Exception as error:  # handed to the caller, which raises it
-            reply = (False, error)
-        pickle.dump(reply, stdout)
-        stdout.flush()
-
-
 class _Strategy:
     """One seed's CMA-ES, drawing from numpy's global generator swapped in for it alone.
 
@@ -213,7 +138,7 @@ def fit_seeds(
         "verbose": -9,
     }
     local = _Evaluator(loss)
-    workers = _Workers(loss, n_jobs - 1) if n_jobs > 1 else None
+    workers = WorkerGroup(_Evaluator, [(loss,)] * (n_jobs - 1)) if n_jobs > 1 else None
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # cma's notes on bounds and numpy seeding
@@ -229,7 +154,7 @@ def fit_seeds(
                 cuts = np.linspace(0, len(jobs), n_jobs + 1).round().astype(int)
                 shares = [jobs[a:b] for a, b in itertools.pairwise(cuts)]
                 if workers is not None:
-                    workers.start(shares[1:])
+                    workers.start("__call__", [(share,) for share in shares[1:]])
                 losses = local(shares[0])
                 if workers is not None:
                     losses += [value for share in workers.results() for value in share]
