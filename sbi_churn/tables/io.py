@@ -12,7 +12,8 @@ from pathlib import Path
 import pandas as pd
 
 from .errors import TableError
-from .schema import TableKind, detect_kind, validate
+from .schema import TableKind, detect_kind
+from .validation import validate
 
 __all__ = ["read_features", "read_human", "read_runs", "read_table", "write_table"]
 
