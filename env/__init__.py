@@ -2,9 +2,10 @@
 
 An open stand-in for the paper's Angry Birds Dream Blast (Roohi et al. 2021, Section 4.1).
 
-- :class:`BlastGame` (:mod:`.game`): the game without Gymnasium: ``step(tap)``,
-  ``action_mask()``, ``legal_actions()``, ``snapshot()`` / ``restore(snapshot, seed)`` for tree
-  search, ``fidelity="full" | "planning"`` (:data:`.physics.FIDELITIES`).
+- :class:`BlastGame` (:mod:`.game`): the game without Gymnasium: ``step(tap)`` (the rules of a
+  move: :mod:`.moves`), ``action_mask()``, ``legal_actions()`` (what a tap acts on:
+  :mod:`.targets`), ``snapshot()`` / ``restore(snapshot, seed)`` for tree search,
+  ``fidelity="full" | "planning"`` (:data:`.physics.FIDELITIES`).
 - :class:`BlastPuzzleEnv` (:mod:`.gym_env`), registered as ``"sbi_churn/BlastPuzzle-v0"`` when
   this package is imported.
 - Levels (:mod:`.levels`): :class:`Level`, :func:`load_level`, :class:`LevelError`; the ladder
@@ -36,11 +37,13 @@ replays hold at both fidelities.
 from __future__ import annotations
 
 from ._extras import gymnasium as gym  # first: a missing extra is named, not a module
-from .game import N_ACTIONS, BlastGame, GameOverError, GameSnapshot, RewardWeights
+from .game import BlastGame, GameSnapshot
 from .gym_env import ENV_ID, BlastPuzzleEnv
 from .ladder import LADDER_SEED, N_LEVELS, generate_ladder, is_spike, ladder, write_ladder
 from .levels import Goal, Level, LevelError, load_level, write_level
+from .moves import GameOverError, RewardWeights
 from .physics import FIDELITIES
+from .targets import N_ACTIONS
 
 __all__ = [
     "ENV_ID",

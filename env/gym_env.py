@@ -9,9 +9,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .game import N_ACTIONS, BlastGame, RewardWeights
+from .game import BlastGame
 from .levels import Level, load_level
+from .moves import RewardWeights
 from .render import compact_grid, frame, observation_shapes, vector
+from .targets import N_ACTIONS
 
 __all__ = ["ENV_ID", "BlastPuzzleEnv"]
 
@@ -53,7 +55,7 @@ class BlastPuzzleEnv(gym.Env):
     and balloon goals open (:func:`~sbi_churn.env.render.vector`).
 
     ## Rewards
-    :class:`~sbi_churn.env.game.RewardWeights`: a small penalty per move, goal progress,
+    :class:`~sbi_churn.env.moves.RewardWeights`: a small penalty per move, goal progress,
     obstacles hit, a win bonus (more with moves left) or a loss penalty.
 
     ## Starting state

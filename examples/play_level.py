@@ -14,7 +14,7 @@ import argparse
 
 import numpy as np
 from sbi_churn.env import BlastPuzzleEnv
-from sbi_churn.env.game import GRID
+from sbi_churn.env.targets import GRID
 
 from sbi_churn.tables.errors import require
 

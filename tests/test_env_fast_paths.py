@@ -91,7 +91,8 @@ def test_each_tap_falls_in_the_compact_cell_of_its_grid_square():
     # bubble placed on each of the game's own tap points must land in that cell.
     from types import SimpleNamespace
 
-    from sbi_churn.env.game import GRID, GoalDemand
+    from sbi_churn.env.game import GoalDemand
+    from sbi_churn.env.targets import GRID
 
     for level in (1, 60, 140):
         game = BlastGame(ladder()[level - 1], seed=0)

@@ -40,7 +40,7 @@ def _legal_targets_numpy(game, monkeypatch):
 
 
 def test_the_kernels_use_the_games_constants():
-    from sbi_churn.env.game import GRID
+    from sbi_churn.env.targets import GRID
 
     assert kernels._TOUCH2 == fx.TOUCH2 and kernels._GRID == GRID
     assert (kernels._BUBBLE, kernels._BALLOON, kernels._CRATE, kernels._ROCKET) == (
