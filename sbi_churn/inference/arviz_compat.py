@@ -20,6 +20,13 @@ only, and this module gives the same answers on both:
 
 Arrays of draws are laid out ``(chain, draw, *event)``; arrays with one leading sample axis
 ``(chain * draw, *event)`` (what ``numpyro.infer.Predictive`` returns) are reshaped chain-major.
+
+Why one module of some 440 lines, not one for the data and one for the statistics: its one job
+is the boundary between the two stacks, and the differences between them cut across both
+halves (the statistics rebuild stack objects to hand to ArviZ, and their results changed shape
+from 0.x to 1.x), so one version test (:data:`ARVIZ_MAJOR`) and one import guard serve both;
+the callers import one door whichever half they use. The module reads top to bottom:
+building, groups, files, then the statistics.
 """
 
 from __future__ import annotations
