@@ -152,3 +152,77 @@ def test_fit_with_pilot_centred_residuals_stores_the_centre_it_used(fitted, tmp_
     assert len(params["residual_centre"]["residual"]) == N_TELEMETRY
     assert params["scale_precision"] is None
     assert "observed residuals pilot-centred" in (tmp_path / "fit" / "report.md").read_text()
+
+
+def test_predict_reviews_the_levels_without_telemetry_and_writes_an_html_report(fitted):
+    root, features, _ = fitted
+    from sbi_churn.tables.io import write_table
+
+    extra = features.iloc[[4]].assign(level=N_LEVELS + 1)
+    write_table(pd.concat([features, extra]), root / "plus_one.csv")
+    args = ["predict", "--posterior", str(root / "fit"), "--features", str(root / "plus_one.csv")]
+    result = CliRunner().invoke(
+        main, [*args, "--out", str(root / "review"), "--pass-threshold", "0.3"]
+    )
+    assert result.exit_code == 0, result.output
+    review = pd.read_csv(root / "review" / "levels_to_review.csv")
+    # Levels 9-10 have no telemetry in the fit; level 11 is appended.
+    assert sorted(review["level"]) == [N_TELEMETRY + 1, N_LEVELS, N_LEVELS + 1]
+    assert {"baseline_churn_high", "baseline_pass_low"} <= set(review.columns)
+    report = (root / "review" / "report.md").read_text()
+    assert "pass rate below 0.30" in report and "## Levels to review" in report
+    assert 'id="verdict"' in (root / "review" / "report.html").read_text()
+
+
+WHATIF_EDITS = [
+    ("--remove", "3"),
+    ("--move", "7:1"),
+    ("--insert", "5:2"),
+    ("--set-features", "9:1"),
+]
+
+
+def test_whatif_prints_the_change_and_matches_the_python_call(fitted):
+    from sbi_churn.inference.model_store import load_model
+    from sbi_churn.tables.io import read_features
+
+    root, _, _ = fitted
+    args = ["whatif", "--posterior", str(root / "fit"), "--out", str(root / "whatif")]
+    result = CliRunner().invoke(main, [*args, *(part for edit in WHATIF_EDITS for part in edit)])
+    assert result.exit_code == 0, result.output
+    assert "Still playing after the last level: change" in result.output
+    assert (root / "whatif" / "whatif.png").is_file()
+    features = read_features(root / "fit" / "features.csv")
+    row = features.set_index("level")
+    edits = [
+        {"set_features": row.loc[1].to_dict(), "level": 9},
+        {"remove": 3},
+        {"reorder": [7, 1, 2, 4, 5, 6, 8, 9, 10]},
+        {"insert": row.loc[2].to_dict(), "after": 5},
+    ]
+    expected = load_model(root / "fit").what_if(features, edits, interval=0.9)
+    written = pd.read_csv(root / "whatif" / "whatif.csv").set_index("level")
+    pd.testing.assert_frame_equal(written, expected, check_dtype=False, atol=1e-12)
+    mean, lo, hi = expected.attrs["final_retention_change"]
+    assert f"change {mean:+.4f} [{lo:+.4f}, {hi:+.4f}]" in result.output
+    assert list(written["source_level"].iloc[:2]) == [7, 1]
+
+
+@pytest.mark.parametrize(
+    ("edits", "message"),
+    [
+        (["--remove", "42"], "--remove 42: there is no level 42 (the sequence has levels 1-10)"),
+        (["--move", "2:1", "--move", "5:1"], "position 1 is already taken by level 2"),
+        (["--move", "2:10", "--remove", "4"], "position 10 is outside 1-9"),
+        (["--remove", "4", "--move", "4:1"], "level 4 is already edited by --remove 4"),
+        (["--insert", "3"], "--insert 3: expected two values separated by ':'"),
+        ([], "no edit given"),
+    ],
+)
+def test_whatif_refuses_a_bad_edit_in_one_line(fitted, edits, message):
+    root, _, _ = fitted
+    args = ["whatif", "--posterior", str(root / "fit"), "--out", str(root / "bad"), *edits]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 1
+    assert result.output.startswith("Error: ") and message in result.output
+    assert result.output.count("\n") == 1

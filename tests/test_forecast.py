@@ -114,3 +114,39 @@ def test_an_unknown_comparison_predictor_is_named(tmp_path):
     )
     assert result.exit_code != 0
     assert "unknown predictor 'ridge'" in result.output
+
+
+def test_the_job_lists_the_new_levels_to_review_in_csv_markdown_and_html(job):
+    output, out, human = job
+    review = pd.read_csv(out / "levels_to_review.csv")
+    assert sorted(review["level"]) == list(range(CUT + 1, N_LEVELS + 1))
+    assert list(review["rank"]) == list(range(1, len(review) + 1))
+    assert review[["p_churn_high", "p_pass_low"]].stack().between(0, 1).all()
+    assert (review["players_lost_lo"] <= review["players_lost_hi"]).all()
+    assert {"baseline_churn_high", "baseline_pass_low"} <= set(review.columns)
+    report = (out / "report.md").read_text()
+    assert "## Levels to review" in report and "report.html" in report
+    # The default thresholds come from the fitted levels' telemetry only.
+    churn = np.quantile(human.loc[human["level"] <= CUT, "churn_rate"], 0.9)
+    assert f"churn above {churn:.2%}" in report
+    points = pd.read_csv(out / "point_predictions.csv")
+    assert list(points.columns) == ["level", "baseline_pass_rate", "baseline_churn_rate"]
+    html = (out / "report.html").read_text()
+    assert 'id="review-table"' in html and 'href="levels_to_review.csv"' in html
+    assert "new level(s) to review" in output
+
+
+def test_fit_computes_its_features_from_runs_tables_as_forecast_does(job, tmp_path):
+    _, out, _ = job
+    folder = out.parent
+    args = ["fit", "--runs", str(folder / "runs.parquet"), "--human", str(folder / "human.csv")]
+    args += ["--agent", "ppo", "--feature-set", "F3", "--out", str(tmp_path / "fit")]
+    args += ["--chains", "1", "--warmup", "10", "--draws", "10", "--grid-skill", "4"]
+    result = CliRunner().invoke(main, [*args, "--grid-failures", "6"])
+    assert result.exit_code == 0, result.output
+    stored = pd.read_csv(tmp_path / "fit" / "features.csv")
+    assert len(stored) == N_LEVELS and "pass_mean" in stored.columns
+    assert "F3 of ppo from" in (tmp_path / "fit" / "report.md").read_text()
+    no_set = [*args[:7], "--out", str(tmp_path / "other")]  # --agent but no --feature-set
+    missing = CliRunner().invoke(main, no_set)
+    assert missing.exit_code != 0 and "--runs needs --agent and --feature-set" in missing.output

@@ -38,6 +38,11 @@ SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
     "reproduce": ("reproduce", "reproduce", "The paper's Tables 1-2, Figures 2-5 and findings."),
     "fit": ("fit", "fit", "Fit the Bayesian population model; posterior, predictions, report."),
     "predict": ("predict", "predict", "Rates with intervals for new levels from a stored fit."),
+    "whatif": (
+        "whatif",
+        "whatif",
+        "Move, remove, insert or change levels on a stored fit; the churn change downstream.",
+    ),
     "diagnose": ("diagnose", "diagnose", "R-hat, ESS, divergences, E-BFMI, LOO of a posterior."),
     "benchmark": (
         "benchmark",

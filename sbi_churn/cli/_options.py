@@ -1,4 +1,5 @@
-"""Click options shared by the commands that run NUTS (``fit``, ``forecast``)."""
+"""Click options shared by the commands that run NUTS (``fit``, ``forecast``), that review
+new levels (``forecast``, ``predict``) and that play the game."""
 
 from __future__ import annotations
 
@@ -20,6 +21,17 @@ class ScalePrecision(click.ParamType):
             return check_scale_precision(value)
         except SbiChurnError:
             self.fail(f"{value!r} is neither a positive number nor 'pilot'", param, ctx)
+
+
+def stacked(options: list):
+    """One decorator applying click ``options`` in order (the first is listed first)."""
+
+    def decorate(command):
+        for option in reversed(options):
+            command = option(command)
+        return command
+
+    return decorate
 
 
 def nuts_options(warmup: int, draws: int):
@@ -68,12 +80,51 @@ def nuts_options(warmup: int, draws: int):
         ),
     ]
 
-    def decorate(command):
-        for option in reversed(options):
-            command = option(command)
-        return command
+    return stacked(options)
 
-    return decorate
+
+def posterior_option():
+    """``--posterior DIR``: a stored fit (the output folder of ``fit`` or ``forecast``)."""
+    return click.option(
+        "--posterior",
+        "posterior_dir",
+        type=click.Path(file_okay=False),
+        required=True,
+        help="Output folder of `sbi-churn fit` or `forecast` (holds model.json and posterior.nc).",
+    )
+
+
+def interval_option(help: str = "Probability of the predictive intervals."):
+    """``--interval P``: the central interval's probability, default 0.9."""
+    return click.option(
+        "--interval",
+        type=click.FloatRange(0, 1, min_open=True, max_open=True),
+        default=0.9,
+        show_default=True,
+        help=help,
+    )
+
+
+def review_options():
+    """``--churn-threshold --pass-threshold``: where a new level counts as one to review."""
+    options = [
+        click.option(
+            "--churn-threshold",
+            type=click.FloatRange(0, 1, min_open=True, max_open=True),
+            default=None,
+            help="Levels to review: a churn rate above this is high (default: the released "
+            "levels' 90th percentile churn).",
+        ),
+        click.option(
+            "--pass-threshold",
+            type=click.FloatRange(0, 1, min_open=True, max_open=True),
+            default=None,
+            help="Levels to review: a pass rate below this is low (default: the released "
+            "levels' 10th percentile pass rate).",
+        ),
+    ]
+
+    return stacked(options)
 
 
 # ---- options of the commands that play the game (playtest, table2, train-ppo) ----------------
@@ -132,9 +183,4 @@ def backend_options(workers_help: str = "Local worker processes."):
         click.option("--address", default=None, help="Ray cluster address (with --backend ray)."),
     ]
 
-    def decorate(command):
-        for option in reversed(options):
-            command = option(command)
-        return command
-
-    return decorate
+    return stacked(options)

@@ -35,8 +35,24 @@ FIT_OUTPUTS = (
     "--features",
     "features_path",
     type=click.Path(dir_okay=False),
-    required=True,
+    default=None,
     help="Features table of the whole level sequence (CSV or Parquet).",
+)
+@click.option(
+    "--runs",
+    "runs_paths",
+    multiple=True,
+    type=click.Path(dir_okay=False),
+    help="Instead of --features: Runs table(s) of the AI plays of every level, features "
+    "computed from them as `forecast` does (with --agent and --feature-set; stored in OUT's "
+    "features.csv).",
+)
+@click.option("--agent", default=None, help="With --runs: whose runs give the features.")
+@click.option(
+    "--feature-set",
+    type=click.Choice(["F16", "F20", "F3", "F3P"]),
+    default=None,
+    help="With --runs: the feature set (MCTS agents take F3P's best-run features from ppo runs).",
 )
 @click.option(
     "--human",
@@ -76,7 +92,10 @@ FIT_OUTPUTS = (
     help="Most failed attempts a player type tolerates on the grid.",
 )
 def fit(
-    features_path: str,
+    features_path: str | None,
+    runs_paths: tuple[str, ...],
+    agent: str | None,
+    feature_set: str | None,
     human_path: str,
     out: str,
     chains: int,
@@ -109,7 +128,8 @@ def fit(
         write_model_files,
     )
     from ..predictors.bayesian import BayesianPopulationPredictor
-    from ..tables.io import read_features, read_human
+    from ..tables.io import read_human
+    from ._inputs import features_from
 
     out_dir = Path(out)
     # The whole output folder is written as one: every file goes into a temporary sibling
@@ -122,7 +142,7 @@ def fit(
     with atomic_folder(out_dir, owned=(*MODEL_FILES, *FIT_OUTPUTS)) as work:
         steps = tqdm(total=5, desc="fit", unit="step", disable=None)
         steps.set_postfix_str("reading tables")
-        features = read_features(features_path)
+        features, source = features_from(features_path, runs_paths, agent, feature_set)
         human = read_human(human_path, n_levels=len(features))
         steps.update()
         steps.set_postfix_str(f"NUTS, {chains} chains x ({warmup} warm-up + {draws} draws)")
@@ -164,7 +184,7 @@ def fit(
             work,
             title="Bayesian population model fit",
             lines=[
-                f"Fitted on `{features_path}` ({len(features)} levels) and `{human_path}` "
+                f"Fitted on features {source} ({len(features)} levels) and `{human_path}` "
                 f"({len(human)} levels with telemetry); {settings}.",
                 *design_notes(predictor, tables["predictions"]),
             ],

@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from ..virtual_humans import BUNDLED_DIR as BUNDLED
-from ._options import nuts_options
+from ._options import nuts_options, review_options
 
 
 @click.command()
@@ -67,6 +67,7 @@ from ._options import nuts_options
     show_default=True,
     help="The paper's predictors to fit on the same split, comma-separated ('none': none).",
 )
+@review_options()
 @click.option(
     "--out",
     type=click.Path(file_okay=False),
@@ -91,6 +92,8 @@ def forecast(
     residual_centre,
     position_trend,
     compare,
+    churn_threshold,
+    pass_threshold,
     out,
 ) -> None:
     """Fit the Bayesian population model on levels up to --last-fit-level and forecast the rest.
@@ -98,8 +101,8 @@ def forecast(
     On the bundled virtual-human benchmark by default: F3P features of DRL-Myopic MCTS with the
     PPO runs' best-run features, fitted on levels 1-134, levels 135-168 forecast as if new and
     checked against their held-back telemetry. Writes predictions with intervals, scores beside
-    the paper's baseline and extended predictors, diagnostics in plain words, plots and
-    report.md to OUT.
+    the paper's baseline and extended predictors, the levels to review (levels_to_review.csv),
+    diagnostics in plain words, plots, report.md and a self-contained report.html to OUT.
     """
     import pandas as pd
     from tqdm.auto import tqdm
@@ -109,6 +112,7 @@ def forecast(
     from ..inference.model_store import predictor_to_arviz, save_model
     from ..plots.forecast import plot_forecast
     from ..predictors.bayesian import BayesianPopulationPredictor
+    from ..reports.html import write_html_report
     from ..reports.posterior import (
         design_notes,
         model_parameters,
@@ -117,7 +121,9 @@ def forecast(
         write_plots,
         write_report,
     )
+    from ..reports.review import review_markdown, write_levels_to_review, write_point_predictions
     from ..studies.forecast import forecast_new_levels
+    from ..studies.review import observed_retention
     from ..tables.errors import SbiChurnError
     from ..tables.io import read_human, read_runs, write_table
 
@@ -176,7 +182,21 @@ def forecast(
     write_table(result.scores.reset_index(), out_dir / "scores.csv")
     retention = result.bayesian.retention_curve(features, interval=interval)
     write_table(retention.reset_index(), out_dir / "retention.csv")
-    plots = write_plots(posterior, retention, out_dir)
+    plots = write_plots(posterior, retention, out_dir, observed_human=human)
+    released = human[human["level"] <= last_fit_level]
+    review = write_levels_to_review(
+        result.bayesian,
+        features,
+        released,
+        [int(level) for level in features["level"] if level not in set(released["level"])],
+        out_dir,
+        interval=interval,
+        churn_threshold=churn_threshold,
+        pass_threshold=pass_threshold,
+        point_predictions=result.point_predictions,
+    )
+    if result.point_predictions:
+        write_point_predictions(result.point_predictions, out_dir)
     plot_forecast(result.predictions, out_dir / "forecast.png", last_fit_level=last_fit_level)
     steps.update()
     steps.close()
@@ -204,10 +224,15 @@ def forecast(
             "Scores on the held-back levels (coverage: share inside the interval):",
             "",
             scores_md,
+            "",
+            *review_markdown(review),
         ],
         files={
+            "interactive report (one file, opens offline)": "report.html",
+            "levels to review": "levels_to_review.csv",
             "forecast figure": "forecast.png",
             "predictions with intervals and held-back truth": "predictions.csv",
+            **({"point predictors' predictions": "point_predictions.csv"} if others else {}),
             "scores": "scores.csv",
             "retention curve with intervals (table)": "retention.csv",
             "features used": "features.csv",
@@ -218,6 +243,32 @@ def forecast(
         },
         report=report,
     )
+    write_html_report(
+        out_dir,
+        title="Forecast of new levels",
+        summary=[
+            f"Fitted on the telemetry of levels <= {last_fit_level} ({feature_set} features of "
+            f"{agent}); levels {int(held.index.min())}-{int(held.index.max())} forecast as if "
+            "new and checked against their held-back telemetry.",
+        ],
+        predictions=result.predictions,
+        retention=retention,
+        review=review,
+        diagnostics=report,
+        point_predictions=result.point_predictions,
+        observed_retention=observed_retention(human),
+        last_fit_level=last_fit_level,
+        interval=interval,
+        files={
+            "levels to review": "levels_to_review.csv",
+            "predictions with intervals": "predictions.csv",
+            "point predictors' predictions": "point_predictions.csv",
+            "retention curve": "retention.csv",
+            "scores": "scores.csv",
+            "features": "features.csv",
+            "the Markdown report": "report.md",
+        },
+    )
     click.echo(
         f"\nForecast of levels {int(held.index.min())}-{int(held.index.max())} "
         f"(fitted on levels <= {last_fit_level}), held-back scores:\n"
@@ -226,7 +277,11 @@ def forecast(
     for warning in report.warnings:
         click.secho(f"Warning: {warning}", fg="yellow", err=True)
     verdict = "all diagnostics passed" if report.ok else f"{len(report.warnings)} warning(s)"
-    click.echo(f"\nWrote {out_dir / 'report.md'} ({verdict}) in {wall:.0f} s.")
+    flagged = int(review["flagged"].sum())
+    click.echo(
+        f"{flagged} of {len(review)} new level(s) to review: {out_dir / 'levels_to_review.csv'}"
+    )
+    click.echo(f"\nWrote {out_dir / 'report.md'} and report.html ({verdict}) in {wall:.0f} s.")
 
 
 def _comparison_predictors(names: str) -> dict:

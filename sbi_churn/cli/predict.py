@@ -7,16 +7,11 @@ from pathlib import Path
 import click
 
 from ..reports.posterior import design_notes, write_predictions, write_report
+from ._options import interval_option, posterior_option, review_options
 
 
 @click.command()
-@click.option(
-    "--posterior",
-    "posterior_dir",
-    type=click.Path(file_okay=False),
-    required=True,
-    help="Output folder of `sbi-churn fit` (holds model.json and posterior.nc).",
-)
+@posterior_option()
 @click.option(
     "--features",
     "features_path",
@@ -41,13 +36,15 @@ from ..reports.posterior import design_notes, write_predictions, write_report
     help="With --runs: the feature set the model was fitted with.",
 )
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="Output folder.")
+@interval_option()
 @click.option(
-    "--interval",
-    type=click.FloatRange(0, 1, min_open=True, max_open=True),
-    default=0.9,
+    "--compare",
+    default="baseline",
     show_default=True,
-    help="Probability of the predictive intervals.",
+    help="The paper's predictors to fit on the stored fit's tables, whose point predictions "
+    "flag levels beside the posterior's, comma-separated (baseline, extended; 'none': none).",
 )
+@review_options()
 def predict(
     posterior_dir: str,
     features_path: str | None,
@@ -56,24 +53,50 @@ def predict(
     feature_set: str | None,
     out: str,
     interval: float,
+    compare: str,
+    churn_threshold: float | None,
+    pass_threshold: float | None,
 ) -> None:
     """Predict pass and churn rates, with intervals, for every level of a sequence.
 
     Reuses the posterior of `sbi-churn fit` without refitting. Levels that are levels of the
     fitted sequence (same position, same features) keep their fitted difficulty; new or
     changed levels get their difficulty residual from its prior, so their intervals are
-    wider by what the features cannot explain. Writes predictions.csv, retention.csv, a
-    retention plot and report.md to OUT.
+    wider by what the features cannot explain. Writes predictions.csv, retention.csv, the
+    levels to review (levels_to_review.csv: new levels and levels without telemetry), a
+    retention plot, report.md and a self-contained report.html to OUT.
     """
     from ..inference.model_store import load_model
+    from ..reports.review import review_markdown, write_levels_to_review
+    from ..studies.review import changed_levels
+    from ._inputs import features_from
+    from .forecast import _comparison_predictors
 
     out_dir = Path(out)
-    features, source = _features(features_path, runs_path, agent, feature_set)
+    runs_paths = (runs_path,) if runs_path else ()
+    features, source = features_from(
+        features_path, runs_paths, agent, feature_set, set_option="--set"
+    )
     predictor = load_model(posterior_dir)
+    others = _comparison_predictors(compare)
     tables = write_predictions(predictor, features, out_dir, interval)
-    plots = write_plots_retention_only(tables["retention"], out_dir)
+    review_inputs = _review_inputs(predictor, features, Path(posterior_dir), others)
+    review = write_levels_to_review(
+        predictor,
+        features,
+        review_inputs["released"],
+        review_inputs["levels"],
+        out_dir,
+        interval=interval,
+        churn_threshold=churn_threshold,
+        pass_threshold=pass_threshold,
+        point_predictions=review_inputs["point_predictions"],
+    )
+    plots = write_plots_retention_only(
+        tables["retention"], out_dir, observed=review_inputs["observed_retention"]
+    )
     n_fit = len(predictor.features_fit_)
-    new = _new_levels(predictor, features)
+    new = len(changed_levels(predictor, features))
     write_report(
         out_dir,
         title="Predictions from a stored Bayesian fit",
@@ -83,48 +106,88 @@ def predict(
             f"predicted from the prior of their difficulty residual); "
             f"{interval:.0%} intervals.",
             *design_notes(predictor, tables["predictions"]),
+            "",
+            *review_markdown(review),
         ],
-        files={**{f"{name} table": f"{name}.csv" for name in tables}, **plots},
+        files={
+            "interactive report (one file, opens offline)": "report.html",
+            "levels to review": "levels_to_review.csv",
+            **{f"{name} table": f"{name}.csv" for name in tables},
+            **plots,
+        },
     )
+    _write_html(predictor, posterior_dir, out_dir, tables, review, review_inputs, interval)
     click.echo(f"Wrote {out_dir / 'predictions.csv'} ({len(features)} levels, {new} new).")
+    click.echo(
+        f"{int(review['flagged'].sum())} of {len(review)} level(s) without telemetry to review: "
+        f"{out_dir / 'levels_to_review.csv'}"
+    )
 
 
-def _features(features_path, runs_path, agent, feature_set):
-    """The Features table to predict, read or computed from Runs; and where it came from."""
-    from ..tables.errors import SbiChurnError
-
-    if (features_path is None) == (runs_path is None):
-        raise SbiChurnError("give exactly one of --features and --runs")
-    if features_path is not None:
-        from ..tables.io import read_features
-
-        return read_features(features_path), f"`{features_path}`"
-    if agent is None or feature_set is None:
-        raise SbiChurnError("--runs needs --agent and --set (those the model was fitted with)")
-    from ..features import compute_features
-    from ..tables.io import read_runs
-
-    table = compute_features(read_runs(runs_path), agent, feature_set)
-    return table, f"{feature_set} of {agent} from `{runs_path}`"
-
-
-def _new_levels(predictor, features) -> int:
-    """Levels not in the fitted sequence at the same position with the same features."""
+def _review_inputs(predictor, features, posterior_dir: Path, others: dict) -> dict:
+    """What the levels to review need beside the predictor: the stored fit's released levels,
+    the levels without telemetry, the comparison predictors' point predictions (fitted on the
+    stored tables), and the telemetry and observed retention of the levels before the first
+    new one (after it, positions may have moved: telemetry no longer belongs to the level)."""
     import numpy as np
 
-    names = [str(f) for f in predictor.feature_names_in_]
-    raw = features.sort_values("level")[names].to_numpy(dtype=float)
-    fit = np.asarray(predictor.features_fit_, dtype=float)
-    n = min(len(raw), len(fit))
-    same = np.all(np.isclose(raw[:n], fit[:n], rtol=1e-9, atol=1e-12), axis=1)
-    return len(raw) - int(same.sum())
+    from ..studies.review import new_levels, observed_retention
+    from ..tables.io import read_features, read_human
+
+    released = read_human(posterior_dir / "human.csv")
+    fitted = read_features(posterior_dir / "features.csv")
+    levels = new_levels(predictor, features, released)
+    before = min(levels) if levels else np.inf
+    observed = observed_retention(released)
+    points = {name: p.fit(fitted, released).predict(features) for name, p in others.items()}
+    return {
+        "released": released,
+        "levels": levels,
+        "point_predictions": points,
+        "telemetry": released[released["level"] < before],
+        "observed_retention": observed[observed.index < before],
+    }
 
 
-def write_plots_retention_only(retention, out_dir: Path) -> dict[str, str]:
-    """Only the retention plot: the stored posterior describes the fitted sequence."""
+def _write_html(predictor, posterior_dir, out_dir, tables, review, inputs, interval):
+    """report.html, with the stored posterior's diagnostics."""
+    from ..inference import arviz_compat as azc
+    from ..inference.diagnostics import diagnose
+    from ..reports.html import write_html_report
+    from ..reports.posterior import model_parameters
+
+    posterior = azc.load(Path(posterior_dir) / "posterior.nc")
+    write_html_report(
+        out_dir,
+        title="Predictions from a stored Bayesian fit",
+        summary=[
+            f"Posterior from {posterior_dir} (fitted on {len(predictor.features_fit_)} levels); "
+            f"{len(tables['predictions'])} levels predicted, {len(review)} of them without "
+            "telemetry in the fit (new, changed or never observed)."
+        ],
+        predictions=tables["predictions"],
+        retention=tables["retention"],
+        review=review,
+        diagnostics=diagnose(posterior, var_names=model_parameters(posterior)),
+        point_predictions=inputs["point_predictions"],
+        observed=inputs["telemetry"],
+        observed_retention=inputs["observed_retention"],
+        interval=interval,
+        files={
+            "levels to review": "levels_to_review.csv",
+            "predictions with intervals": "predictions.csv",
+            "retention curve": "retention.csv",
+            "the Markdown report": "report.md",
+        },
+    )
+
+
+def write_plots_retention_only(retention, out_dir: Path, observed=None) -> dict[str, str]:
+    """Only the retention plot (with the ``observed`` retention curve where given): the stored
+    posterior describes the fitted sequence."""
     from ..plots.diagnostics import plot_retention
 
-    plot_retention(retention, path=out_dir / "retention.png")
+    plot_retention(retention, observed=observed, path=out_dir / "retention.png")
     return {"retention curve": "retention.png"}
 
 

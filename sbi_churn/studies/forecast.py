@@ -54,12 +54,15 @@ class ForecastResult:
         The fitted :class:`~sbi_churn.predictors.bayesian.BayesianPopulationPredictor`.
     others:
         The fitted comparison predictors, by name.
+    point_predictions:
+        Each comparison predictor's ``predict`` table of every level, by name.
     """
 
     predictions: pd.DataFrame
     scores: pd.DataFrame
     bayesian: Any
     others: dict[str, Any] = field(default_factory=dict)
+    point_predictions: dict[str, pd.DataFrame] = field(default_factory=dict)
     last_fit_level: int = 134
     interval: float = 0.9
 
@@ -137,6 +140,7 @@ def forecast_new_levels(
         scores=pd.DataFrame(scores).set_index("predictor"),
         bayesian=bayesian,
         others=dict(compare),
+        point_predictions={name: tables[name] for name in compare},
         last_fit_level=last_fit_level,
         interval=interval,
     )
