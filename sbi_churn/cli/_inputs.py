@@ -1,14 +1,40 @@
-"""The Features table a command works on: read from a file, or computed from Runs tables.
+"""What a command reads: the Features table, a stored fit, the interval asked for.
 
 ``fit`` and ``predict`` both take ``--features PATH`` or ``--runs PATH`` (with the agent and
-the feature set), as ``forecast`` computes its features from Runs on the fly.
+the feature set), as ``forecast`` computes its features from Runs on the fly
+(:func:`features_from`); ``predict`` and ``whatif`` share ``--posterior DIR`` and
+``--interval P``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
-__all__ = ["features_from"]
+import click
+
+__all__ = ["features_from", "interval_option", "posterior_option"]
+
+
+def posterior_option():
+    """``--posterior DIR``: a stored fit (the output folder of ``fit`` or ``forecast``)."""
+    return click.option(
+        "--posterior",
+        "posterior_dir",
+        type=click.Path(file_okay=False),
+        required=True,
+        help="Output folder of `sbi-churn fit` or `forecast` (holds model.json and posterior.nc).",
+    )
+
+
+def interval_option(help: str = "Probability of the predictive intervals."):
+    """``--interval P``: the central interval's probability, default 0.9."""
+    return click.option(
+        "--interval",
+        type=click.FloatRange(0, 1, min_open=True, max_open=True),
+        default=0.9,
+        show_default=True,
+        help=help,
+    )
 
 
 def features_from(

@@ -7,7 +7,8 @@ from pathlib import Path
 import click
 
 from ..reports.posterior import design_notes, write_predictions, write_report
-from ._options import interval_option, posterior_option, review_options
+from ._inputs import interval_option, posterior_option
+from ._options import review_options
 
 
 @click.command()

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import click
 
-from ._options import interval_option, posterior_option
+from ._inputs import interval_option, posterior_option
 
 #: Rows printed (the CSV holds the whole sequence).
 SHOWN = 25
