@@ -91,7 +91,8 @@ def _number(value: float, fmt: str) -> str:
     return "—" if value is None or math.isnan(value) else fmt.format(value)
 
 
-#: Columns of the levels-to-review table on the page: (column, header, display format).
+#: Columns of the levels-to-review table on the page: (column, header, display format); the
+#: CSV has the rest (players reaching the level).
 REVIEW_COLUMNS = [
     ("rank", "rank", "{:.0f}"),
     ("level", "level", "{:.0f}"),
@@ -99,7 +100,6 @@ REVIEW_COLUMNS = [
     ("p_pass_low", "P(pass low)", "{:.0%}"),
     ("churn_rate", "churn", "{:.2%}"),
     ("pass_rate", "pass rate", "{:.2f}"),
-    ("players_reaching", "players reaching", "{:,.0f}"),
     ("players_lost", "players lost", "{:,.0f}"),
     ("last_level_change", "change at the end", "{:,.0f}"),
 ]
