@@ -46,6 +46,7 @@ nav:
       - Bring your own telemetry and AI runs: howto/own-data.md
       - Fit from a script: howto/fit-script.md
       - Predict new levels with intervals: howto/predict.md
+      - Deciding which levels to fix: howto/review-levels.md
       - Read diagnostics and fix what they flag: howto/diagnostics.md
       - '"What if" level reordering': howto/what-if.md
       - Playtest on a Ray cluster: howto/ray.md
