@@ -3,8 +3,8 @@
 The page is built from a stand-in predictor's tables (``draws_predictor.py``), so no fit is
 needed. The browser tests open it in headless Chromium (the system's ``chromium``, driven by
 Playwright) with every request that is not the file itself refused, so a page that needed the
-network would fail; they skip, saying why, where Playwright or Chromium is missing (CI installs
-both: ``.ci/install-browser``).
+network would fail; they skip, saying why, where Playwright or Chromium is missing (in CI,
+Playwright comes with the ``test`` extra and ``.ci/install-browser`` installs Chromium).
 """
 
 from __future__ import annotations
@@ -103,8 +103,8 @@ def _chromium() -> str | None:
 
 browser_needed = pytest.mark.skipif(
     importlib.util.find_spec("playwright") is None or _chromium() is None,
-    reason="needs Playwright (pip install playwright) and a Chromium browser "
-    "(apt-get install chromium; .ci/install-browser does both in CI)",
+    reason="needs Playwright (the test extra: pip install playwright) and a Chromium browser "
+    "(apt-get install chromium, as .ci/install-browser does in CI)",
 )
 
 
