@@ -146,6 +146,7 @@ def test_the_table_is_written_as_csv_and_summarised_in_markdown(world, tmp_path)
     text = "\n".join(review_markdown(table))
     assert "## Levels to review" in text and "2 of 3 new level(s) flagged" in text
     assert "| 1 | **" in text  # the first row is a flagged level, in bold
+    assert "counted from the 5,000 who start level 1" in text
 
 
 def test_a_level_to_review_must_be_in_the_sequence(world):

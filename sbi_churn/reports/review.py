@@ -56,7 +56,7 @@ def write_levels_to_review(
     from ..studies.review import levels_to_review, review_thresholds, starting_players
 
     thresholds = review_thresholds(released, churn=churn_threshold, pass_rate=pass_threshold)
-    players, _ = starting_players(released)
+    players, nominal = starting_players(released)
     review = levels_to_review(
         bayesian,
         features,
@@ -66,6 +66,7 @@ def write_levels_to_review(
         interval=interval,
         point_predictions=point_predictions,
     )
+    review.attrs["players_nominal"] = nominal
     write_review(review, out_dir)
     return review
 
@@ -95,14 +96,26 @@ def write_review(review: pd.DataFrame, out_dir: Path) -> Path:
 def review_summary(review: pd.DataFrame) -> str:
     """One sentence: how many new levels are flagged, against which thresholds."""
     thresholds = review.attrs["thresholds"]
-    players = review.attrs["players"]
     flagged = int(review["flagged"].sum()) if len(review) else 0
     return (
-        f"{flagged} of {len(review)} new level(s) flagged for review: more likely than not to "
+        f"{flagged} of {len(review)} new level(s) flagged for review: {_likely(review)} to "
         f"have churn above {thresholds.churn:.2%} or a pass rate below "
-        f"{thresholds.pass_rate:.2f} ({thresholds.source}). Players are counted from "
-        f"{players:,} starting level 1."
+        f"{thresholds.pass_rate:.2f} ({thresholds.source}). {_counted(review)}"
     )
+
+
+def _counted(review: pd.DataFrame) -> str:
+    """Where the player counts start, in words."""
+    players = review.attrs["players"]
+    if review.attrs.get("players_nominal"):
+        return f"Players are counted per {players:,} starting level 1 (no player counts given)."
+    return f"Players are counted from the {players:,} who start level 1."
+
+
+def _likely(review: pd.DataFrame) -> str:
+    """How likely a flagged level is to be past a threshold, in words."""
+    probability = review.attrs.get("flag_probability", 0.5)
+    return "more likely than not" if probability == 0.5 else f"over {probability:.0%} likely"
 
 
 def review_markdown(review: pd.DataFrame) -> list[str]:

@@ -184,7 +184,8 @@ def levels_to_review(
     Returns
     -------
     DataFrame indexed by ``level``, ranked (``rank`` 1 = review first). ``attrs`` holds the
-    ``thresholds``, ``players``, ``interval`` and ``point_predictors`` (their names).
+    ``thresholds``, ``players``, ``interval``, ``flag_probability`` and ``point_predictors``
+    (their names).
     """
     if not 0 < interval < 1:
         raise SbiChurnError(f"interval must be in (0, 1); got {interval}.")
@@ -205,6 +206,7 @@ def levels_to_review(
         thresholds=thresholds,
         players=players,
         interval=interval,
+        flag_probability=flag_probability,
         point_predictors=list(point_predictions or {}),
     )
     return out
