@@ -1,0 +1,1 @@
+"""Study: the population model with observed difficulties solved from pass rates."""
