@@ -83,28 +83,6 @@ def nuts_options(warmup: int, draws: int):
     return stacked(options)
 
 
-def posterior_option():
-    """``--posterior DIR``: a stored fit (the output folder of ``fit`` or ``forecast``)."""
-    return click.option(
-        "--posterior",
-        "posterior_dir",
-        type=click.Path(file_okay=False),
-        required=True,
-        help="Output folder of `sbi-churn fit` or `forecast` (holds model.json and posterior.nc).",
-    )
-
-
-def interval_option(help: str = "Probability of the predictive intervals."):
-    """``--interval P``: the central interval's probability, default 0.9."""
-    return click.option(
-        "--interval",
-        type=click.FloatRange(0, 1, min_open=True, max_open=True),
-        default=0.9,
-        show_default=True,
-        help=help,
-    )
-
-
 def review_options():
     """``--churn-threshold --pass-threshold``: where a new level counts as one to review."""
     options = [
