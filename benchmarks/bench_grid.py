@@ -56,10 +56,9 @@ def bundled_model_kwargs() -> dict:
     }
 
 
-def gradient_ms(kwargs: dict, grid: TypeGrid, repeats: int = 50) -> float:
-    info = initialize_model(
-        jax.random.PRNGKey(0), population_model, model_kwargs={**kwargs, "grid": grid}
-    )
+def gradient_ms(kwargs: dict, grid: TypeGrid, repeats: int = 50, model=population_model) -> float:
+    """Milliseconds of one jitted log-density gradient of ``model`` at its initial point."""
+    info = initialize_model(jax.random.PRNGKey(0), model, model_kwargs={**kwargs, "grid": grid})
     grad = jax.jit(jax.value_and_grad(info.potential_fn))
     point = info.param_info.z
     jax.block_until_ready(grad(point))

@@ -25,19 +25,18 @@ import argparse
 import os
 import sys
 import time
-import warnings
 from pathlib import Path
 
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=4")
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # bench_grid
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pandas as pd
+from bench_grid import bundled_model_kwargs, gradient_ms
 from numpyro.diagnostics import summary
 from numpyro.infer import MCMC, NUTS, init_to_median
-from numpyro.infer.util import initialize_model
 from solved_difficulties.cascade import solve_cascade
 from solved_difficulties.model import solved_population_model
 
@@ -46,28 +45,9 @@ from sbi_churn.population.bayes_model import (
     population_model,
     skill_scale,
 )
-from sbi_churn.population.typegrid import PopulationParams, level_rates
-from sbi_churn.predictors.design import ReleasedDesign
-from sbi_churn.virtual_humans import BUNDLED_DIR
+from sbi_churn.population.typegrid import DEFAULT_GRID, PopulationParams, level_rates
 
 SOLVED_GLOBALS = [s for s in GLOBAL_SITES if s != "pass_precision"]
-
-
-def bundled_kwargs() -> dict:
-    features = pd.read_csv(BUNDLED_DIR / "features" / "features_mcts-drl-myopic_F3P.csv")
-    human = pd.read_csv(BUNDLED_DIR / "human.csv")
-    human = human[human["level"] <= 134]
-    raw = features.set_index("level")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the constant best-run feature, left out as in forecast
-        design = ReleasedDesign().fit(raw, raw.index[:134])
-    return {
-        "features": design.transform(raw.to_numpy(dtype=float)),
-        "observed_levels": human["level"].to_numpy() - 1,
-        "pass_rate": human["pass_rate"].to_numpy(),
-        "churn_rate": human["churn_rate"].to_numpy(),
-        "players": human["players"].to_numpy(dtype=float),
-    }
 
 
 def root_accuracy(n_draws: int = 40, seed: int = 0) -> float:
@@ -93,17 +73,6 @@ def root_accuracy(n_draws: int = 40, seed: int = 0) -> float:
         back = solve_cascade(forward["pass_rate"], np.ones(120, bool), np.zeros(120), params)
         worst = max(worst, float(np.abs(np.asarray(back["pass_rate"]) - p).max()))
     return worst
-
-
-def gradient_ms(model, kwargs: dict, repeats: int = 30) -> float:
-    info = initialize_model(jax.random.PRNGKey(0), model, model_kwargs=kwargs)
-    grad = jax.jit(jax.value_and_grad(info.potential_fn))
-    point = info.param_info.z
-    jax.block_until_ready(grad(point))
-    start = time.perf_counter()
-    for _ in range(repeats):
-        jax.block_until_ready(grad(point))
-    return (time.perf_counter() - start) / repeats * 1e3
 
 
 def fit(model, kwargs: dict, sites: list[str], args) -> str:
@@ -141,10 +110,10 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=250)
     parser.add_argument("--draws", type=int, default=250)
     args = parser.parse_args()
-    kwargs = bundled_kwargs()
+    kwargs = bundled_model_kwargs()
     print(f"root accuracy over prior draws: largest pass-rate gap {root_accuracy():.2e}")
-    solved = gradient_ms(solved_population_model, kwargs)
-    package = gradient_ms(population_model, kwargs)
+    solved = gradient_ms(kwargs, DEFAULT_GRID, model=solved_population_model)
+    package = gradient_ms(kwargs, DEFAULT_GRID)
     print(
         f"gradient: solved {solved:.1f} ms, package {package:.1f} ms, ratio {solved / package:.1f}"
     )
