@@ -11,7 +11,8 @@ import pandas as pd
 
 
 class DrawsPredictor:
-    """The public API the review uses (``predict_draws``, ``what_if``), from fixed draws."""
+    """The public API the review uses (``predict_draws``, ``removal_retention_changes``),
+    from fixed draws."""
 
     def __init__(self, pass_draws: np.ndarray, churn_draws: np.ndarray) -> None:
         self.pass_draws, self.churn_draws = pass_draws, churn_draws
@@ -19,17 +20,16 @@ class DrawsPredictor:
     def predict_draws(self, features):
         return {"pass_rate": self.pass_draws, "churn_rate": self.churn_draws}
 
-    def what_if(self, features, edits, interval=0.9):
-        (edit,) = edits
-        keep = [i for i, level in enumerate(features["level"]) if level != edit["remove"]]
+    def removal_retention_changes(self, features, levels, interval=0.9):
         full = np.prod(1 - self.churn_draws, axis=1)
-        without = np.prod(1 - self.churn_draws[:, keep], axis=1)
-        change = without - full
         tail = (1 - interval) / 2
-        table = pd.DataFrame(index=range(len(keep)))
-        lo, hi = np.quantile(change, [tail, 1 - tail])
-        table.attrs["final_retention_change"] = (change.mean(), lo, hi)
-        return table
+        out = {}
+        for removed in levels:
+            keep = [i for i, level in enumerate(features["level"]) if level != removed]
+            change = np.prod(1 - self.churn_draws[:, keep], axis=1) - full
+            lo, hi = np.quantile(change, [tail, 1 - tail])
+            out[removed] = (change.mean(), lo, hi)
+        return out
 
 
 def small_world(seed: int = 0, n_draws: int = 4000):

@@ -166,6 +166,16 @@ def test_what_if_edits_rebuild_the_sequence_and_a_hard_insert_costs_players(fitt
     assert changed.loc[7, "churn_change"] > 0 and changed.loc[7, "edited"]
 
 
+def test_removal_retention_changes_are_what_if_removals_batched(fitted):
+    model, features, _, _ = fitted
+    batched = model.removal_retention_changes(features, [3, 17], interval=0.8)
+    for level in (3, 17):
+        one = model.what_if(features, [{"remove": level}], interval=0.8)
+        np.testing.assert_allclose(batched[level], one.attrs["final_retention_change"])
+    with pytest.raises(SbiChurnError, match="level 99"):
+        model.removal_retention_changes(features, [99])
+
+
 def test_what_if_rejects_unknown_edits_and_missing_levels(fitted):
     model, features, _, _ = fitted
     with pytest.raises(SbiChurnError, match="unknown edit"):

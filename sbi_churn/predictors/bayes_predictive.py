@@ -246,6 +246,38 @@ class PredictiveMixin:
         table.attrs["final_retention_change"] = (float(final.mean()), float(lo[0]), float(hi[0]))
         return table
 
+    def removal_retention_changes(
+        self, features: pd.DataFrame, levels: list[int], interval: float = 0.9
+    ) -> dict[int, tuple[float, float, float]]:
+        """For each of ``levels``, the change in the share of players left after the last
+        level when that level alone is removed: ``level -> (mean, lo, hi)``.
+
+        The same paired draws as ``what_if(features, [{"remove": level}])``'s
+        ``attrs["final_retention_change"]``, with the base sequence's mean field computed once
+        for all the levels, and no observation noise drawn (the retention is the mean field's).
+        """
+        self._check_fitted()
+        base = self._features_table(features)
+        raw = base.to_numpy(dtype=float)
+        positions = {int(lv): i for i, lv in enumerate(base.index)}
+        unknown = [lv for lv in levels if int(lv) not in positions]
+        if unknown:
+            raise SbiChurnError(f"level {unknown[0]} to remove is not in the features table")
+        if len(raw) < 2:
+            raise SbiChurnError("removing the only level of a sequence leaves no sequence")
+        rng = np.random.default_rng(self.seed + 2)  # what_if's stream: the same draws
+        index = self._draw_index(thin=True)
+        base_eps = self._eps(self._source_levels(raw), index, rng)
+        base_final = np.prod(1 - self._latent(raw, base_eps, index)["churn_rate"], axis=-1)
+        out = {}
+        for level in levels:
+            keep = np.arange(len(raw)) != positions[int(level)]
+            edited = self._latent(raw[keep], base_eps[..., keep], index)
+            final = np.prod(1 - edited["churn_rate"], axis=-1) - base_final
+            lo, hi = _quantiles(final.reshape(-1, 1), interval)
+            out[int(level)] = (float(final.mean()), float(lo[0]), float(hi[0]))
+        return out
+
     # -- helpers ----------------------------------------------------------------------------
 
     def _features_table(self, features: pd.DataFrame) -> pd.DataFrame:

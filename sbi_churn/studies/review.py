@@ -168,7 +168,7 @@ def levels_to_review(
     Parameters
     ----------
     bayesian:
-        A fitted Bayesian predictor (``predict_draws`` and ``what_if``).
+        A fitted Bayesian predictor (``predict_draws`` and ``removal_retention_changes``).
     features:
         Features table of the whole sequence (levels ``1..L``): who reaches a level depends on
         every level before it.
@@ -236,7 +236,7 @@ def _ranked(bayesian, table, levels, thresholds, players, interval, flag_probabi
         },
         index=pd.Index(levels, name="level"),
     )
-    change = [_last_level_change(bayesian, table, level, players, interval) for level in levels]
+    change = _last_level_changes(bayesian, table, levels, players, interval)
     out["last_level_change"], out["last_level_change_lo"], out["last_level_change_hi"] = zip(
         *change, strict=True
     )
@@ -254,15 +254,15 @@ def _ranked(bayesian, table, levels, thresholds, players, interval, flag_probabi
     return out
 
 
-def _last_level_change(
-    bayesian: Any, features: pd.DataFrame, level: int, players: int, interval: float
-) -> tuple[float, float, float]:
-    """Players reaching the end with ``level`` minus without it: ``(mean, lo, hi)``."""
+def _last_level_changes(
+    bayesian: Any, features: pd.DataFrame, levels: list[int], players: int, interval: float
+) -> list[tuple[float, float, float]]:
+    """Players reaching the end with each level minus without it: ``(mean, lo, hi)`` each."""
     if len(features) == 1:
-        return (np.nan, np.nan, np.nan)  # removing the only level leaves no sequence
-    edited = bayesian.what_if(features.reset_index(), [{"remove": int(level)}], interval=interval)
-    mean, lo, hi = edited.attrs["final_retention_change"]  # without the level - with it
-    return (-players * mean, -players * hi, -players * lo)
+        return [(np.nan, np.nan, np.nan)] * len(levels)  # removing the only level leaves none
+    changes = bayesian.removal_retention_changes(features.reset_index(), levels, interval)
+    # without the level - with it, so the level's effect is minus that
+    return [(-players * m, -players * hi, -players * lo) for m, lo, hi in map(changes.get, levels)]
 
 
 def observed_retention(human: pd.DataFrame) -> pd.Series:
