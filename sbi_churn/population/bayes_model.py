@@ -132,14 +132,12 @@ Why these priors:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
-import jax
 import jax.numpy as jnp
 import numpy as np
 import numpyro
 import numpyro.distributions as dist
 
+from .centring import ResidualCentre, centre_at, pass_information
 from .typegrid import DEFAULT_GRID, PopulationParams, TypeGrid, level_rates
 
 __all__ = [
@@ -180,48 +178,6 @@ GLOBAL_SITES = (
 
 _RATE_FLOOR = 1e-6  # keeps Beta shapes positive where the mean field is numerically 0 or 1
 SCALE_PRECISION = 100.0  # default kappa_0 of the residuals' scale s_l: kappa_p's prior median
-
-
-@dataclass(frozen=True)
-class ResidualCentre:
-    """Where the observed levels' residuals are centred (see the module docstring).
-
-    ``residual`` holds a pilot run's posterior mean ``r*_l`` of each observed level's residual
-    ``r_l = delta_l - a - x_l . beta``, in the order of the model's ``observed_levels``;
-    ``pass_precision`` and ``difficulty_sd`` its medians ``kappa*`` and ``sd*``. All three
-    come from the data (a pilot fit), so any values give the same model.
-    """
-
-    residual: np.ndarray
-    pass_precision: float
-    difficulty_sd: float
-
-    def __post_init__(self) -> None:
-        residual = np.asarray(self.residual, dtype=float)
-        if residual.ndim != 1 or not np.all(np.isfinite(residual)):
-            raise ValueError("residual_centre.residual must be a 1-d array of finite numbers")
-        for name in ("pass_precision", "difficulty_sd"):
-            value = float(getattr(self, name))
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"residual_centre.{name} must be a positive number; got {value}")
-            object.__setattr__(self, name, value)
-        object.__setattr__(self, "residual", residual)
-
-    def data_residual(self, information, rows) -> np.ndarray:
-        """``rhat_l = r*_l / w*_l`` of the residuals at ``rows``: what the data imply before
-        shrinkage to 0, ``w*_l = kappa* I_l / (1 / sd*^2 + kappa* I_l)`` with ``I_l`` the
-        levels' ``information`` (``p_l (1 - p_l)``, in ``rows`` order)."""
-        info = np.asarray(information, dtype=float)
-        k_star, sd_star = self.pass_precision, self.difficulty_sd
-        return self.residual[rows] * (1.0 / sd_star**2 + k_star * info) / (k_star * info)
-
-    def to_dict(self) -> dict:
-        """JSON-ready form (the stored model keeps it so loading needs no pilot run)."""
-        return {
-            "residual": [float(r) for r in self.residual],
-            "pass_precision": self.pass_precision,
-            "difficulty_sd": self.difficulty_sd,
-        }
 
 
 def skill_scale(skill_sd):
@@ -323,7 +279,7 @@ def population_model(
     parts, order = [], []
     if observed.any():
         idx = np.flatnonzero(observed)
-        info = _pass_information(pass_rate, observed_levels, idx)
+        info = pass_information(pass_rate, observed_levels, idx)
         if residual_centre is None:
             info = jnp.asarray(info, dtype=mean_d.dtype)
             s_l = 1.0 / jnp.sqrt(1.0 / sd_d**2 + scale_precision * info)
@@ -331,7 +287,7 @@ def population_model(
                 scaled = numpyro.sample("difficulty_scaled", dist.Normal(0.0, sd_d / s_l))
             resid = s_l * scaled
         else:
-            data_resid = _centre_at(residual_centre, observed_levels, idx, info, pass_rate)
+            data_resid = centre_at(residual_centre, observed_levels, idx, info, pass_rate)
             info = jnp.asarray(info, dtype=mean_d.dtype)
             precision = 1.0 / sd_d**2 + kappa_p * info
             t_l = precision**-0.5
@@ -377,42 +333,6 @@ def population_model(
     with numpyro.plate("observed_level", len(observed_levels)):
         numpyro.sample("pass_rate_obs", pass_dist, obs=pass_rate)
         numpyro.sample("churn_rate_obs", churn_dist, obs=churn_observation(churn_rate, n))
-
-
-def _observed_rows(observed_levels) -> np.ndarray:
-    """``row[l]``: the position of level ``l`` in ``observed_levels`` (0-based levels)."""
-    row = np.empty(int(np.max(observed_levels)) + 1, dtype=int)
-    row[np.asarray(observed_levels)] = np.arange(len(observed_levels))
-    return row
-
-
-def _centre_at(centre: ResidualCentre, observed_levels, levels: np.ndarray, info, pass_rate):
-    """``rhat_l`` of ``levels`` (all observed, in that order) from a :class:`ResidualCentre`."""
-    if pass_rate is None or isinstance(pass_rate, jax.core.Tracer):
-        raise ValueError("residual_centre needs the observed pass rates as concrete arrays")
-    if centre.residual.size != len(observed_levels):
-        raise ValueError(
-            f"residual_centre has {centre.residual.size} residuals but there are "
-            f"{len(observed_levels)} observed levels"
-        )
-    row = _observed_rows(observed_levels)
-    return centre.data_residual(np.asarray(info), row[levels])
-
-
-def _pass_information(pass_rate, observed_levels, levels: np.ndarray):
-    """``p_l (1 - p_l)`` at ``levels`` (all observed): the observed pass rate clipped to
-    [0.02, 0.98], or 0.5 without data.
-
-    In float64 numpy when the data are concrete, in jnp when ``MCMC(jit_model_args=True)``
-    passes them traced (as the SBC benchmark does, to compile once for every replication).
-    """
-    if pass_rate is None:
-        return np.full(levels.size, 0.25)
-    row = _observed_rows(observed_levels)
-    xp = jnp if isinstance(pass_rate, jax.core.Tracer) else np
-    rates = xp.asarray(pass_rate) if xp is jnp else np.asarray(pass_rate, dtype=float)
-    p_hat = xp.clip(rates[row[levels]], 0.02, 0.98)
-    return p_hat * (1.0 - p_hat)
 
 
 def sample_population(skill_sd) -> PopulationParams:

@@ -26,7 +26,7 @@ Fitted state (scikit-learn style, trailing underscore):
 ``scale_precision_``, ``residual_centre_``
     the coordinates NUTS sampled the observed residuals in: ``kappa_0`` of the data-scaled
     residuals (``None`` with pilot-centred ones) and the
-    :class:`~sbi_churn.population.bayes_model.ResidualCentre` (``None`` without).
+    :class:`~sbi_churn.population.centring.ResidualCentre` (``None`` without).
 
 Predictions for a sequence: each level that is a level of the fitted sequence (same position and
 same features) keeps its posterior ``difficulty_eps`` draws; any other level (appended, inserted,
@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ..population.typegrid import DEFAULT_GRID
 from ..tables.errors import SbiChurnError, SbiChurnWarning, TableError
 from .base import RatePredictor
 from .bayes_predictive import PredictiveMixin
@@ -194,8 +195,8 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         num_chains: int = 4,
         num_warmup: int = 1000,
         num_samples: int = 1000,
-        n_skill: int = 12,
-        max_failures: int = 30,
+        n_skill: int = DEFAULT_GRID.n_skill,
+        max_failures: int = DEFAULT_GRID.max_failures,
         target_accept: float = 0.85,
         dense_mass: bool | str = "globals",
         max_tree_depth: int = 8,
@@ -273,7 +274,8 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         """
         import jax
 
-        from ..population.bayes_model import SCALE_PRECISION, ResidualCentre
+        from ..population.bayes_model import SCALE_PRECISION
+        from ..population.centring import ResidualCentre
 
         reclaim_compiled_code()  # the earlier fits' programs, before this one adds its own
         self.chain_method_ = choose_chain_method(self.num_chains, self.chain_method)
@@ -525,10 +527,10 @@ def check_scale_precision(value: float | str) -> float | str:
 
 
 def check_residual_centre(value: Any, n_observed: int | None = None) -> Any:
-    """``None``, ``"pilot"`` or a :class:`~sbi_churn.population.bayes_model.ResidualCentre`
+    """``None``, ``"pilot"`` or a :class:`~sbi_churn.population.centring.ResidualCentre`
     (from one or a mapping with its fields, ``residual`` holding ``n_observed`` numbers),
     else an error naming what is wrong."""
-    from ..population.bayes_model import ResidualCentre
+    from ..population.centring import ResidualCentre
 
     if value is None or value == "pilot":
         return value
