@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from ..population.typegrid import DEFAULT_GRID
 from ..reports.posterior import (
     design_notes,
     model_parameters,
@@ -80,14 +81,14 @@ FIT_OUTPUTS = (
 @click.option(
     "--grid-skill",
     type=click.IntRange(min=2),
-    default=16,
+    default=DEFAULT_GRID.n_skill,
     show_default=True,
     help="Skill quadrature points of the player-type grid.",
 )
 @click.option(
     "--grid-failures",
     type=click.IntRange(min=1),
-    default=40,
+    default=DEFAULT_GRID.max_failures,
     show_default=True,
     help="Most failed attempts a player type tolerates on the grid.",
 )

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import click
 
+from ..population.typegrid import DEFAULT_GRID
 from ._options import nuts_options
 from .benchmark import DEFAULT_DIR
 
@@ -49,8 +50,15 @@ from .benchmark import DEFAULT_DIR
     help="Which feature sets the Bayesian model is cross-validated with, comma-separated "
     "(each costs --folds NUTS fits).",
 )
-@click.option("--grid-skill", type=click.IntRange(min=2), default=12, show_default=True)
-@click.option("--grid-failures", type=click.IntRange(min=1), default=30, show_default=True)
+@click.option(
+    "--grid-skill", type=click.IntRange(min=2), default=DEFAULT_GRID.n_skill, show_default=True
+)
+@click.option(
+    "--grid-failures",
+    type=click.IntRange(min=1),
+    default=DEFAULT_GRID.max_failures,
+    show_default=True,
+)
 @click.option("--extended-seeds", type=click.IntRange(min=1), default=5, show_default=True)
 @click.option("--extended-players", type=click.IntRange(min=10), default=3000, show_default=True)
 @click.option("--extended-evaluations", type=click.IntRange(min=1), default=300, show_default=True)

@@ -107,8 +107,8 @@ class TypeGrid:
         (they make at most ``max_failures + 1`` attempts on one level).
     """
 
-    n_skill: int = 12
-    max_failures: int = 30
+    n_skill: int = 8
+    max_failures: int = 40
 
     def __post_init__(self) -> None:
         if self.n_skill < 2 or self.max_failures < 1:

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from ..population.typegrid import DEFAULT_GRID
 from ..tables.errors import SbiChurnError
 from .paper_findings import FEATURE_SETS, PAPER_AGENTS, POINT_PREDICTORS, Finding, findings
 
@@ -81,8 +82,8 @@ class ReproductionSettings:
     max_tree_depth: int = 8
     scale_precision: float | str | None = None  # BayesianPopulationPredictor's; None: 100
     residual_centre: str | None = None  # BayesianPopulationPredictor's: None or "pilot"
-    grid_skill: int = 12
-    grid_failures: int = 30
+    grid_skill: int = DEFAULT_GRID.n_skill
+    grid_failures: int = DEFAULT_GRID.max_failures
     extended_seeds: int = 5
     extended_players: int = 3000
     extended_evaluations: int = 300
