@@ -364,7 +364,7 @@ def run_world(name: str, args: argparse.Namespace) -> dict[str, Any]:
         levels.append(row)
 
     posterior = predictor_to_arviz(result.bayesian)
-    report = diagnose(posterior, var_names=list(GLOBAL_SITES))
+    report = diagnose(posterior, var_names=list(GLOBAL_SITES), loo=False)
     params = report.parameters
     steps = np.asarray(result.bayesian.sample_stats_["num_steps"])
     rhat = params["r_hat"].max()

@@ -115,7 +115,10 @@ def test_diagnose_prints_the_report_and_strict_fails_on_warnings(fitted):
     root, _, _ = fitted
     result = CliRunner().invoke(main, ["diagnose", str(root / "fit" / "posterior.nc")])
     assert result.exit_code == 0, result.output
-    assert "# Posterior diagnostics" in result.output and "## PSIS-LOO" in result.output
+    assert "# Posterior diagnostics" in result.output and "## PSIS-LOO" not in result.output
+    assert "PSIS-LOO: not run" in result.output
+    with_loo = CliRunner().invoke(main, ["diagnose", str(root / "fit"), "--loo"])
+    assert with_loo.exit_code == 0 and "## PSIS-LOO" in with_loo.output
     strict = CliRunner().invoke(main, ["diagnose", str(root / "fit"), "--strict"])
     assert strict.exit_code == 1
 

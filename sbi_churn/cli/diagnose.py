@@ -25,13 +25,22 @@ from ..tables.errors import SbiChurnError
     help="Posterior variable to check (repeatable; default: all).",
 )
 @click.option("--strict", is_flag=True, help="Exit with status 1 when any check fails.")
-def diagnose(posterior: str, out: str | None, var_names: tuple[str, ...], strict: bool) -> None:
+@click.option(
+    "--loo/--no-loo",
+    default=False,
+    show_default=True,
+    help="Also run PSIS-LOO with Pareto-k. Off by default: for the population model, which "
+    "has a difficulty residual per level, it is invalid by design (the report says why).",
+)
+def diagnose(
+    posterior: str, out: str | None, var_names: tuple[str, ...], strict: bool, loo: bool
+) -> None:
     """Check a posterior (netCDF from `sbi-churn fit`, or its output folder).
 
     By default checks the population model's parameters when the posterior is one of
     `sbi-churn fit` (derived per-level rates are functions of them), else every variable.
-    Reports R-hat, bulk and tail ESS, divergences, E-BFMI and PSIS-LOO with Pareto-k, and
-    explains in plain words each check that fails and what to try.
+    Reports R-hat, bulk and tail ESS, divergences, E-BFMI (and with --loo PSIS-LOO with
+    Pareto-k), and explains in plain words each check that fails and what to try.
     """
     from ..inference import arviz_compat as azc
     from ..inference.diagnostics import diagnose as run_diagnose
@@ -46,7 +55,7 @@ def diagnose(posterior: str, out: str | None, var_names: tuple[str, ...], strict
     except OSError as exc:
         raise SbiChurnError(f"{path}: could not be read as netCDF ({exc})") from exc
     try:
-        report = run_diagnose(obj, list(var_names) or model_parameters(obj))
+        report = run_diagnose(obj, list(var_names) or model_parameters(obj), loo=loo)
     except KeyError as exc:
         raise SbiChurnError(f"{path}: {exc.args[0]}") from exc
     text = report.to_markdown()

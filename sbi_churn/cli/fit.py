@@ -168,7 +168,7 @@ def fit(
         steps.update()
         steps.set_postfix_str("predictions and diagnostics")
         tables = write_predictions(predictor, features, work, interval)
-        report = diagnose(posterior, var_names=model_parameters(posterior))
+        report = diagnose(posterior, var_names=model_parameters(posterior), loo=False)
         write_diagnostics(report, work)
         steps.update()
         steps.set_postfix_str("plots")

@@ -173,7 +173,7 @@ def forecast(
     steps.set_postfix_str("diagnostics")
     posterior = predictor_to_arviz(result.bayesian)
     save_model(result.bayesian, out_dir, arviz_obj=posterior)
-    report = diagnose(posterior, var_names=model_parameters(posterior))
+    report = diagnose(posterior, var_names=model_parameters(posterior), loo=False)
     write_diagnostics(report, out_dir)
     steps.update()
     steps.set_postfix_str("tables and plots")

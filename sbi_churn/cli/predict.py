@@ -169,7 +169,7 @@ def _write_html(predictor, posterior_dir, out_dir, tables, review, inputs, inter
         predictions=tables["predictions"],
         retention=tables["retention"],
         review=review,
-        diagnostics=diagnose(posterior, var_names=model_parameters(posterior)),
+        diagnostics=diagnose(posterior, var_names=model_parameters(posterior), loo=False),
         point_predictions=inputs["point_predictions"],
         observed=inputs["telemetry"],
         observed_retention=inputs["observed_retention"],

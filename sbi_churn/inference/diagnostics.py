@@ -33,12 +33,28 @@ import pandas as pd
 from ..predictors.chains import stuck_chain_message, stuck_chains
 from . import arviz_compat as azc
 
-__all__ = ["LOO_MIN_DRAWS", "THRESHOLDS", "DiagnosticsReport", "diagnose", "stuck_chains"]
+__all__ = [
+    "LOO_INVALID",
+    "LOO_MIN_DRAWS",
+    "THRESHOLDS",
+    "DiagnosticsReport",
+    "diagnose",
+    "stuck_chains",
+]
 
 #: Fewest posterior draws (chains x draws) for PSIS-LOO: with fewer, the Pareto tail of the
 #: importance weights has under 5 draws (ArviZ 1.x refuses it; ArviZ 0.x fits it regardless).
 LOO_MIN_DRAWS = 25
 #: The limits each check uses (see the module docstring).
+#: Why the population model's fits leave PSIS-LOO out (a note of their reports).
+LOO_INVALID = (
+    "PSIS-LOO: not run. Every level with telemetry has a difficulty residual of its own, so "
+    "leaving a level's telemetry out takes away all the data on that parameter: importance "
+    "sampling from the full posterior cannot stand in for that refit (Pareto-k comes out high "
+    "at most levels whether or not the model fits). Compare models by K-fold cross-validation "
+    "over levels (`sbi-churn evaluate`), or by the future-levels split (`sbi-churn forecast`); "
+    "`sbi-churn diagnose --loo` runs it anyway."
+)
 THRESHOLDS = {"r_hat": 1.01, "ess_bulk": 400.0, "ess_tail": 400.0, "bfmi": 0.3, "pareto_k": 0.7}
 
 
@@ -161,12 +177,16 @@ def _table(df: pd.DataFrame, digits: dict[str, int]) -> str:
     return "\n".join(rows)
 
 
-def diagnose(obj: Any, var_names: list[str] | None = None) -> DiagnosticsReport:
+def diagnose(
+    obj: Any, var_names: list[str] | None = None, *, loo: bool = True
+) -> DiagnosticsReport:
     """Run every check on an ArviZ object and collect plain-words warnings.
 
     ``var_names`` restricts the convergence checks to those posterior variables (default:
-    all). LOO runs per observed site of the ``log_likelihood`` group, and jointly (whole
-    levels) when there are several sites of the same shape.
+    all). With ``loo``, LOO runs per observed site of the ``log_likelihood`` group, and
+    jointly (whole levels) when there are several sites of the same shape. ``loo=False``
+    leaves it out with a note saying why (:data:`LOO_INVALID`): what the population model's
+    fits do, since PSIS-LOO is invalid by design for a model with a parameter per observation.
     """
     table = azc.summary(obj, var_names)
     post = azc.group(obj, "posterior")
@@ -175,21 +195,21 @@ def diagnose(obj: Any, var_names: list[str] | None = None) -> DiagnosticsReport:
     stats = azc.group(obj, "sample_stats") if has_stats else None
     divergences = azc.divergences(obj) if stats is not None and "diverging" in stats else None
     bfmi = azc.bfmi(obj)
-    loo = {}
+    results = {}
     has_ll = "log_likelihood" in azc.groups(obj)
     too_few = n_chains * n_draws < LOO_MIN_DRAWS
-    if has_ll and not too_few:
+    if has_ll and not too_few and loo:
         sites = sorted(azc.group(obj, "log_likelihood").data_vars)
         for site in sites:
-            loo[site] = azc.loo(obj, site)
+            results[site] = azc.loo(obj, site)
         if len(sites) > 1:
             try:
                 joint = azc.loo(obj)
-                loo[joint.var_name] = joint
+                results[joint.var_name] = joint
             except ValueError:  # sites over different observations: no joint LOO
                 pass
     stuck = stuck_chains(post, var_names) if n_draws > 1 else []
-    report = DiagnosticsReport(table, n_chains, n_draws, divergences, bfmi, stuck, loo)
+    report = DiagnosticsReport(table, n_chains, n_draws, divergences, bfmi, stuck, results)
     report.warnings = _warnings(report)
     if divergences is None:
         report.notes.append(
@@ -200,13 +220,15 @@ def diagnose(obj: Any, var_names: list[str] | None = None) -> DiagnosticsReport:
             "E-BFMI: the sampler did not record energies; run NUTS with "
             "extra_fields=('diverging', 'energy') to check it."
         )
-    if has_ll and too_few:
+    if not loo:
+        report.notes.append(LOO_INVALID)
+    elif has_ll and too_few:
         report.notes.append(
             f"PSIS-LOO: skipped, {n_chains * n_draws} posterior draws are too few to fit the "
             f"Pareto tail of the importance weights (at least {LOO_MIN_DRAWS}); run more "
             "draws (--draws)."
         )
-    elif not loo:
+    elif not results:
         report.notes.append("PSIS-LOO: the posterior has no log_likelihood group.")
     return report
 
