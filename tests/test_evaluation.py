@@ -249,3 +249,25 @@ def test_cli_evaluate_names_a_human_level_without_runs(study, tmp_path):
     result = CliRunner().invoke(main, [*args, "--out", str(tmp_path / "o")])
     assert result.exit_code == 1
     assert "no runs of level 5, which has telemetry" in result.output
+
+
+def test_evaluate_passes_its_bayesian_sampler_options_to_the_predictor():
+    from click.testing import CliRunner
+
+    from sbi_churn.cli import main
+    from sbi_churn.cli.evaluate import make_predictors
+
+    settings = {"num_chains": 2, "num_warmup": 30, "num_samples": 20, "target_accept": 0.9}
+    (bayesian,) = make_predictors(
+        ["bayesian"],
+        extended_seeds=1,
+        extended_players=10,
+        extended_evaluations=1,
+        seed=7,
+        bayesian=settings,
+    ).values()
+    assert {k: bayesian.get_params()[k] for k in settings} == settings
+    assert bayesian.seed == 7
+    help_text = CliRunner().invoke(main, ["evaluate", "--help"]).output
+    for option in ("--bayesian-chains", "--bayesian-warmup", "--bayesian-draws"):
+        assert option in help_text

@@ -11,8 +11,14 @@ from ..tables.errors import SbiChurnError
 PREDICTOR_NAMES = ["baseline", "extended", "bayesian"]
 
 
-def make_predictors(names, *, extended_seeds, extended_players, extended_evaluations, seed):
-    """Unfitted predictors by name; the Bayesian one is imported only when asked for."""
+def make_predictors(
+    names, *, extended_seeds, extended_players, extended_evaluations, seed, bayesian=None
+):
+    """Unfitted predictors by name; the Bayesian one is imported only when asked for.
+
+    ``bayesian`` holds the Bayesian predictor's sampler settings (its parameter names);
+    missing ones take the predictor's defaults, and its seed is ``seed``.
+    """
     out = {}
     for name in names:
         if name == "baseline":
@@ -35,7 +41,7 @@ def make_predictors(names, *, extended_seeds, extended_players, extended_evaluat
                 raise SbiChurnError(
                     f"the Bayesian predictor is not available ({exc}); drop --predictor bayesian"
                 ) from exc
-            out[name] = BayesianPopulationPredictor()
+            out[name] = BayesianPopulationPredictor(**(bayesian or {}), seed=seed)
     return out
 
 
@@ -90,6 +96,21 @@ def make_predictors(names, *, extended_seeds, extended_players, extended_evaluat
 @click.option("--extended-seeds", type=click.IntRange(min=1), default=5, show_default=True)
 @click.option("--extended-players", type=click.IntRange(min=10), default=3000, show_default=True)
 @click.option("--extended-evaluations", type=click.IntRange(min=1), default=300, show_default=True)
+@click.option(
+    "--bayesian-chains",
+    type=click.IntRange(min=1),
+    default=4,
+    show_default=True,
+    help="NUTS chains of each Bayesian fit (with --predictor bayesian).",
+)
+@click.option("--bayesian-warmup", type=click.IntRange(min=1), default=1000, show_default=True)
+@click.option("--bayesian-draws", type=click.IntRange(min=1), default=1000, show_default=True)
+@click.option(
+    "--bayesian-target-accept",
+    type=click.FloatRange(0, 1, min_open=True, max_open=True),
+    default=0.85,
+    show_default=True,
+)
 @click.option("--format", "fmt", type=click.Choice(["csv", "parquet"]), default="csv")
 def evaluate(
     runs_path,
@@ -106,6 +127,10 @@ def evaluate(
     extended_seeds,
     extended_players,
     extended_evaluations,
+    bayesian_chains,
+    bayesian_warmup,
+    bayesian_draws,
+    bayesian_target_accept,
     fmt,
 ) -> None:
     """Score (agent x feature set x predictor) configurations as in the paper's Section 6.
@@ -137,6 +162,12 @@ def evaluate(
         extended_players=extended_players,
         extended_evaluations=extended_evaluations,
         seed=seed,
+        bayesian={
+            "num_chains": bayesian_chains,
+            "num_warmup": bayesian_warmup,
+            "num_samples": bayesian_draws,
+            "target_accept": bayesian_target_accept,
+        },
     )
     features = compute_feature_tables(runs, agents, feature_sets, human=human)
     folder = Path(out)
