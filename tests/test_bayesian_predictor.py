@@ -417,3 +417,29 @@ def test_compiled_code_is_reclaimed_only_near_the_memory_map_limit(monkeypatch):
 
     monkeypatch.setattr(builtins, "open", no_proc)
     assert reclaim_compiled_code(0.0) is False and cleared == [True]
+
+
+def test_sampler_settings_reach_the_predictor_whole_and_bad_ones_are_named():
+    from sbi_churn.population.typegrid import TypeGrid
+    from sbi_churn.predictors.settings import SamplerSettings
+
+    sampler = SamplerSettings(chains=2, warmup=30, draws=20, seed=3, residual_centre="pilot")
+    model = BayesianPopulationPredictor.from_settings(sampler, TypeGrid(6, 12), position_trend=True)
+    params = model.get_params()
+    assert (params["num_chains"], params["num_warmup"], params["num_samples"]) == (2, 30, 20)
+    assert (params["seed"], params["residual_centre"], params["position_trend"]) == (
+        3,
+        "pilot",
+        True,
+    )
+    assert (params["n_skill"], params["max_failures"]) == (6, 12)
+    assert "2 chains x (30 warm-up + 20 draws), seed 3" in sampler.describe()
+    assert sampler.replace(seed=9).seed == 9
+    for bad, name in (
+        ({"chains": 0}, "chains"),
+        ({"target_accept": 1.0}, "target_accept"),
+        ({"scale_precision": -1}, "scale_precision"),
+        ({"seed": 1.5}, "seed"),
+    ):
+        with pytest.raises(SbiChurnError, match=name):
+            SamplerSettings(**bad)

@@ -256,18 +256,20 @@ def test_evaluate_passes_its_bayesian_sampler_options_to_the_predictor():
 
     from sbi_churn.cli import main
     from sbi_churn.cli.evaluate import make_predictors
+    from sbi_churn.predictors.settings import SamplerSettings
 
-    settings = {"num_chains": 2, "num_warmup": 30, "num_samples": 20, "target_accept": 0.9}
+    sampler = SamplerSettings(chains=2, warmup=30, draws=20, target_accept=0.9)
     (bayesian,) = make_predictors(
         ["bayesian"],
         extended_seeds=1,
         extended_players=10,
         extended_evaluations=1,
         seed=7,
-        bayesian=settings,
+        bayesian=sampler,
     ).values()
-    assert {k: bayesian.get_params()[k] for k in settings} == settings
-    assert bayesian.seed == 7
+    params = bayesian.get_params()
+    assert (params["num_chains"], params["num_warmup"], params["num_samples"]) == (2, 30, 20)
+    assert params["target_accept"] == 0.9 and bayesian.seed == 7
     help_text = CliRunner().invoke(main, ["evaluate", "--help"]).output
     for option in ("--bayesian-chains", "--bayesian-warmup", "--bayesian-draws"):
         assert option in help_text

@@ -3,6 +3,8 @@ new levels (``forecast``, ``predict``) and that play the game."""
 
 from __future__ import annotations
 
+import functools
+
 import click
 
 
@@ -34,9 +36,38 @@ def stacked(options: list):
     return decorate
 
 
-def nuts_options(warmup: int, draws: int):
+def _gathered(options: list, names: tuple[str, ...], key: str, build):
+    """``options`` whose values reach the command as one argument ``key``, ``build(values)``
+    of the values by option name (the command's other arguments pass through)."""
+
+    def decorate(command):
+        @functools.wraps(command)
+        def gathered(*args, **kwargs):
+            kwargs[key] = build({name: kwargs.pop(name) for name in names})
+            return command(*args, **kwargs)
+
+        return stacked(options)(gathered)
+
+    return decorate
+
+
+SAMPLER_OPTIONS = (
+    "chains",
+    "warmup",
+    "draws",
+    "seed",
+    "target_accept",
+    "max_tree_depth",
+    "scale_precision",
+    "residual_centre",
+)
+
+
+def sampler_options(warmup: int, draws: int):
     """``--chains --warmup --draws --seed --target-accept --max-tree-depth --scale-precision
-    --residual-centre``, with the command's own warm-up and draw defaults."""
+    --residual-centre``, with the command's own warm-up and draw defaults, given to the
+    command as one ``sampler`` argument, a
+    :class:`~sbi_churn.predictors.settings.SamplerSettings`."""
     options = [
         click.option("--chains", type=click.IntRange(min=1), default=4, show_default=True),
         click.option("--warmup", type=click.IntRange(min=1), default=warmup, show_default=True),
@@ -80,7 +111,40 @@ def nuts_options(warmup: int, draws: int):
         ),
     ]
 
-    return stacked(options)
+    def build(values):
+        from ..predictors.settings import SamplerSettings
+
+        return SamplerSettings(**values)
+
+    return _gathered(options, SAMPLER_OPTIONS, "sampler", build)
+
+
+def grid_options():
+    """``--grid-skill --grid-failures``, given to the command as one ``grid`` argument, a
+    :class:`~sbi_churn.population.typegrid.TypeGrid`."""
+    from ..population.typegrid import DEFAULT_GRID, TypeGrid
+
+    options = [
+        click.option(
+            "--grid-skill",
+            type=click.IntRange(min=2),
+            default=DEFAULT_GRID.n_skill,
+            show_default=True,
+            help="Skill quadrature points of the player-type grid.",
+        ),
+        click.option(
+            "--grid-failures",
+            type=click.IntRange(min=1),
+            default=DEFAULT_GRID.max_failures,
+            show_default=True,
+            help="Most failed attempts a player type tolerates on the grid.",
+        ),
+    ]
+
+    def build(values):
+        return TypeGrid(values["grid_skill"], values["grid_failures"])
+
+    return _gathered(options, ("grid_skill", "grid_failures"), "grid", build)
 
 
 def review_options():

@@ -16,8 +16,9 @@ def make_predictors(
 ):
     """Unfitted predictors by name; the Bayesian one is imported only when asked for.
 
-    ``bayesian`` holds the Bayesian predictor's sampler settings (its parameter names);
-    missing ones take the predictor's defaults, and its seed is ``seed``.
+    ``bayesian`` is the Bayesian predictor's
+    :class:`~sbi_churn.predictors.settings.SamplerSettings` (default: its defaults); its
+    seed is ``seed``.
     """
     out = {}
     for name in names:
@@ -41,7 +42,10 @@ def make_predictors(
                 raise SbiChurnError(
                     f"the Bayesian predictor is not available ({exc}); drop --predictor bayesian"
                 ) from exc
-            out[name] = BayesianPopulationPredictor(**(bayesian or {}), seed=seed)
+            from ..predictors.settings import SamplerSettings
+
+            sampler = (bayesian or SamplerSettings()).replace(seed=seed)
+            out[name] = BayesianPopulationPredictor.from_settings(sampler)
     return out
 
 
@@ -147,6 +151,7 @@ def evaluate(
         plot_mse_boxplots,
         plot_pass_churn_scatter,
     )
+    from ..predictors.settings import SamplerSettings
     from ..studies.evaluation import evaluate as run_grid
     from ..tables.io import read_human, read_runs, write_table
 
@@ -162,12 +167,12 @@ def evaluate(
         extended_players=extended_players,
         extended_evaluations=extended_evaluations,
         seed=seed,
-        bayesian={
-            "num_chains": bayesian_chains,
-            "num_warmup": bayesian_warmup,
-            "num_samples": bayesian_draws,
-            "target_accept": bayesian_target_accept,
-        },
+        bayesian=SamplerSettings(
+            chains=bayesian_chains,
+            warmup=bayesian_warmup,
+            draws=bayesian_draws,
+            target_accept=bayesian_target_accept,
+        ),
     )
     features = compute_feature_tables(runs, agents, feature_sets, human=human)
     folder = Path(out)

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
-from ..population.typegrid import DEFAULT_GRID
 from ..reports.posterior import (
     design_notes,
     model_parameters,
@@ -16,7 +16,11 @@ from ..reports.posterior import (
     write_predictions,
     write_report,
 )
-from ._options import nuts_options
+from ._options import grid_options, sampler_options
+
+if TYPE_CHECKING:
+    from ..population.typegrid import TypeGrid
+    from ..predictors.settings import SamplerSettings
 
 #: What fit writes besides the stored model. An old copy of one of these that a refit does not
 #: write again (a plot it skipped) is from an older run, so it is not carried over.
@@ -63,7 +67,7 @@ FIT_OUTPUTS = (
     help="Human table of the levels with telemetry.",
 )
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="Output folder.")
-@nuts_options(warmup=1000, draws=1000)
+@sampler_options(warmup=1000, draws=1000)
 @click.option(
     "--interval",
     type=click.FloatRange(0, 1, min_open=True, max_open=True),
@@ -78,20 +82,7 @@ FIT_OUTPUTS = (
     help="Also give the difficulty a linear trend in the level's position (see "
     "BayesianPopulationPredictor); sbi-churn forecast uses it by default.",
 )
-@click.option(
-    "--grid-skill",
-    type=click.IntRange(min=2),
-    default=DEFAULT_GRID.n_skill,
-    show_default=True,
-    help="Skill quadrature points of the player-type grid.",
-)
-@click.option(
-    "--grid-failures",
-    type=click.IntRange(min=1),
-    default=DEFAULT_GRID.max_failures,
-    show_default=True,
-    help="Most failed attempts a player type tolerates on the grid.",
-)
+@grid_options()
 def fit(
     features_path: str | None,
     runs_paths: tuple[str, ...],
@@ -99,18 +90,10 @@ def fit(
     feature_set: str | None,
     human_path: str,
     out: str,
-    chains: int,
-    warmup: int,
-    draws: int,
-    seed: int,
+    sampler: SamplerSettings,
     interval: float,
-    target_accept: float,
-    max_tree_depth: int,
-    scale_precision: float | str | None,
-    residual_centre: str | None,
     position_trend: bool,
-    grid_skill: int,
-    grid_failures: int,
+    grid: TypeGrid,
 ) -> None:
     """Fit the Bayesian population model to a level sequence and its telemetry.
 
@@ -146,19 +129,11 @@ def fit(
         features, source = features_from(features_path, runs_paths, agent, feature_set)
         human = read_human(human_path, n_levels=len(features))
         steps.update()
-        steps.set_postfix_str(f"NUTS, {chains} chains x ({warmup} warm-up + {draws} draws)")
-        predictor = BayesianPopulationPredictor(
-            num_chains=chains,
-            num_warmup=warmup,
-            num_samples=draws,
-            target_accept=target_accept,
-            max_tree_depth=max_tree_depth,
-            position_trend=position_trend,
-            scale_precision=scale_precision,
-            residual_centre=residual_centre,
-            n_skill=grid_skill,
-            max_failures=grid_failures,
-            seed=seed,
+        steps.set_postfix_str(
+            f"NUTS, {sampler.chains} chains x ({sampler.warmup} warm-up + {sampler.draws} draws)"
+        )
+        predictor = BayesianPopulationPredictor.from_settings(
+            sampler, grid, position_trend=position_trend
         )
         predictor.fit(features, human)
         steps.update()
@@ -176,9 +151,8 @@ def fit(
         steps.update()
         steps.close()
         settings = (
-            f"{chains} chains x ({warmup} warm-up + {draws} draws), seed {seed}, "
-            f"target_accept {target_accept}, max tree depth {max_tree_depth}, type grid "
-            f"{grid_skill} skills x {grid_failures} failures, "
+            f"{sampler.describe()}, type grid "
+            f"{grid.n_skill} skills x {grid.max_failures} failures, "
             f"{residual_coordinates(predictor)}, {interval:.0%} intervals"
         )
         write_report(

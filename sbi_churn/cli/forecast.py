@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from ..virtual_humans import BUNDLED_DIR as BUNDLED
-from ._options import nuts_options, review_options
+from ._options import grid_options, review_options, sampler_options
 
 
 @click.command()
@@ -53,7 +53,8 @@ from ._options import nuts_options, review_options
     show_default=True,
     help="Credible-interval probability.",
 )
-@nuts_options(warmup=250, draws=250)
+@sampler_options(warmup=250, draws=250)
+@grid_options()
 @click.option(
     "--position-trend/--no-position-trend",
     default=True,
@@ -82,14 +83,8 @@ def forecast(
     feature_set,
     last_fit_level,
     interval,
-    chains,
-    warmup,
-    draws,
-    seed,
-    target_accept,
-    max_tree_depth,
-    scale_precision,
-    residual_centre,
+    sampler,
+    grid,
     position_trend,
     compare,
     churn_threshold,
@@ -148,18 +143,11 @@ def forecast(
     features = compute_features(runs, agent, feature_set, n_levels=int(runs["level"].max()))
     steps.update()
     steps.set_postfix_str(
-        f"fitting ({chains} chains x {warmup}+{draws})" + "".join(f", {name}" for name in others)
+        f"fitting ({sampler.chains} chains x {sampler.warmup}+{sampler.draws})"
+        + "".join(f", {name}" for name in others)
     )
-    bayesian = BayesianPopulationPredictor(
-        num_chains=chains,
-        num_warmup=warmup,
-        num_samples=draws,
-        target_accept=target_accept,
-        max_tree_depth=max_tree_depth,
-        position_trend=position_trend,
-        scale_precision=scale_precision,
-        residual_centre=residual_centre,
-        seed=seed,
+    bayesian = BayesianPopulationPredictor.from_settings(
+        sampler, grid, position_trend=position_trend
     )
     result = forecast_new_levels(
         features,
@@ -213,7 +201,8 @@ def forecast(
             f"Fitted on the telemetry of levels <= {last_fit_level}; levels "
             f"{int(held.index.min())}-{int(held.index.max())} ({len(held)} with telemetry) "
             f"forecast as if new and checked against their held-back telemetry. "
-            f"NUTS {chains} chains x ({warmup} warm-up + {draws} draws), seed {seed}; "
+            f"NUTS {sampler.describe()}, type grid {grid.n_skill} skills x "
+            f"{grid.max_failures} failures; "
             f"difficulty trend in level position {'on' if position_trend else 'off'}; "
             f"{residual_coordinates(result.bayesian)}; "
             f"{interval:.0%} credible intervals. Wall time {wall:.0f} s.",

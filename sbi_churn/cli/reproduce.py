@@ -9,8 +9,7 @@ from pathlib import Path
 
 import click
 
-from ..population.typegrid import DEFAULT_GRID
-from ._options import nuts_options
+from ._options import grid_options, sampler_options
 from .benchmark import DEFAULT_DIR
 
 
@@ -32,7 +31,7 @@ from .benchmark import DEFAULT_DIR
     help="Output folder; finished fits are cached in OUT/cache and reused on reruns.",
 )
 @click.option("--folds", type=click.IntRange(min=2), default=5, show_default=True)
-@nuts_options(warmup=500, draws=500)
+@sampler_options(warmup=500, draws=500)
 @click.option(
     "--skip-bayesian", is_flag=True, help="Only the paper's 12 configurations, no NUTS fits."
 )
@@ -50,15 +49,7 @@ from .benchmark import DEFAULT_DIR
     help="Which feature sets the Bayesian model is cross-validated with, comma-separated "
     "(each costs --folds NUTS fits).",
 )
-@click.option(
-    "--grid-skill", type=click.IntRange(min=2), default=DEFAULT_GRID.n_skill, show_default=True
-)
-@click.option(
-    "--grid-failures",
-    type=click.IntRange(min=1),
-    default=DEFAULT_GRID.max_failures,
-    show_default=True,
-)
+@grid_options()
 @click.option("--extended-seeds", type=click.IntRange(min=1), default=5, show_default=True)
 @click.option("--extended-players", type=click.IntRange(min=10), default=3000, show_default=True)
 @click.option("--extended-evaluations", type=click.IntRange(min=1), default=300, show_default=True)
@@ -73,19 +64,11 @@ def reproduce(
     folder,
     out,
     folds,
-    chains,
-    warmup,
-    draws,
-    seed,
-    target_accept,
-    max_tree_depth,
-    scale_precision,
-    residual_centre,
+    sampler,
     skip_bayesian,
     bayesian_agent,
     bayesian_feature_sets,
-    grid_skill,
-    grid_failures,
+    grid,
     extended_seeds,
     extended_players,
     extended_evaluations,
@@ -105,21 +88,14 @@ def reproduce(
 
     settings = ReproductionSettings(
         folds=folds,
-        seed=seed,
+        seed=sampler.seed,
         skip_bayesian=skip_bayesian,
         bayesian_agent=bayesian_agent,
         bayesian_feature_sets=tuple(
             fs.strip() for fs in bayesian_feature_sets.split(",") if fs.strip()
         ),
-        chains=chains,
-        warmup=warmup,
-        draws=draws,
-        target_accept=target_accept,
-        max_tree_depth=max_tree_depth,
-        scale_precision=scale_precision,
-        residual_centre=residual_centre,
-        grid_skill=grid_skill,
-        grid_failures=grid_failures,
+        sampler=sampler,
+        grid=grid,
         extended_seeds=extended_seeds,
         extended_players=extended_players,
         extended_evaluations=extended_evaluations,

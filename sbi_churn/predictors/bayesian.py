@@ -46,10 +46,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..population.typegrid import DEFAULT_GRID
+from ..population.typegrid import DEFAULT_GRID, TypeGrid
 from ..tables.errors import SbiChurnError, SbiChurnWarning, TableError
 from .base import RatePredictor
 from .bayes_predictive import PredictiveMixin
+from .settings import SamplerSettings
 
 __all__ = [
     "BayesianPopulationPredictor",
@@ -221,6 +222,20 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         self.residual_centre = residual_centre
         self.seed = seed
         self.progress_bar = progress_bar
+
+    @classmethod
+    def from_settings(
+        cls, sampler: SamplerSettings, grid: TypeGrid = DEFAULT_GRID, **params: Any
+    ) -> BayesianPopulationPredictor:
+        """A predictor with ``sampler``'s settings (a
+        :class:`~sbi_churn.predictors.settings.SamplerSettings`), the type ``grid`` and any
+        other parameters in ``params``."""
+        return cls(
+            **sampler.predictor_params(),
+            n_skill=grid.n_skill,
+            max_failures=grid.max_failures,
+            **params,
+        )
 
     # -- fitting ---------------------------------------------------------------------------
 

@@ -244,9 +244,9 @@ def _header(result: ReproductionResult, command: str | None, wall_s: float | Non
         "Bayesian model skipped."
         if s.skip_bayesian
         else f"Bayesian model on {s.bayesian_agent} features "
-        f"({', '.join(s.bayesian_feature_sets)}), NUTS {s.chains} chains × "
-        f"({s.warmup} warm-up + {s.draws} draws), type grid {s.grid_skill} skills × "
-        f"{s.grid_failures} failures."
+        f"({', '.join(s.bayesian_feature_sets)}), NUTS {s.sampler.chains} chains × "
+        f"({s.sampler.warmup} warm-up + {s.sampler.draws} draws), type grid "
+        f"{s.grid.n_skill} skills × {s.grid.max_failures} failures."
     )
     n_fits = result.fits_run + result.fits_reused
     return [

@@ -26,7 +26,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from ..population.typegrid import DEFAULT_GRID
+from ..population.typegrid import DEFAULT_GRID, TypeGrid
+from ..predictors.settings import SamplerSettings
 from ..tables.errors import SbiChurnError
 from .paper_findings import FEATURE_SETS, PAPER_AGENTS, POINT_PREDICTORS, Finding, findings
 
@@ -66,8 +67,10 @@ class ReproductionSettings:
     """Every setting that changes a number (all of them key the fit cache); a Bayesian agent
     or feature set that does not exist is refused here, before any table is read.
 
-    ``seed`` seeds the CV folds, the extended predictor's optimiser and NUTS. The extended
-    predictor averages ``extended_seeds`` optimiser seeds per fold, as the paper did with 5.
+    ``seed`` seeds the CV folds, the extended predictor's optimiser and NUTS (it replaces
+    ``sampler``'s seed); ``sampler`` and ``grid`` are the Bayesian fits' NUTS settings and
+    type grid. The extended predictor averages ``extended_seeds`` optimiser seeds per fold, as
+    the paper did with 5.
     """
 
     folds: int = 5
@@ -75,15 +78,8 @@ class ReproductionSettings:
     skip_bayesian: bool = False
     bayesian_agent: str = "mcts-drl-myopic"
     bayesian_feature_sets: tuple[str, ...] = FEATURE_SETS
-    chains: int = 4
-    warmup: int = 500
-    draws: int = 500
-    target_accept: float = 0.85
-    max_tree_depth: int = 8
-    scale_precision: float | str | None = None  # BayesianPopulationPredictor's; None: 100
-    residual_centre: str | None = None  # BayesianPopulationPredictor's: None or "pilot"
-    grid_skill: int = DEFAULT_GRID.n_skill
-    grid_failures: int = DEFAULT_GRID.max_failures
+    sampler: SamplerSettings = field(default_factory=lambda: SamplerSettings(warmup=500, draws=500))
+    grid: TypeGrid = DEFAULT_GRID
     extended_seeds: int = 5
     extended_players: int = 3000
     extended_evaluations: int = 300
@@ -213,17 +209,8 @@ def make_predictors(settings: ReproductionSettings) -> dict:
             raise SbiChurnError(
                 f"the Bayesian predictor is not available ({exc}); pass --skip-bayesian"
             ) from exc
-        out["bayesian"] = BayesianPopulationPredictor(
-            num_chains=settings.chains,
-            num_warmup=settings.warmup,
-            num_samples=settings.draws,
-            target_accept=settings.target_accept,
-            max_tree_depth=settings.max_tree_depth,
-            scale_precision=settings.scale_precision,
-            residual_centre=settings.residual_centre,
-            n_skill=settings.grid_skill,
-            max_failures=settings.grid_failures,
-            seed=settings.seed,
+        out["bayesian"] = BayesianPopulationPredictor.from_settings(
+            settings.sampler.replace(seed=settings.seed), settings.grid
         )
     return out
 
