@@ -104,7 +104,13 @@ def _version() -> str:
 
 @click.group(cls=_LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(version=_version(), prog_name="sbi-churn")
-def main() -> None:
+@click.option(
+    "--quiet",
+    "-q",
+    is_flag=True,
+    help="No progress bars (for scripts and logs); results, warnings and errors still print.",
+)
+def main(quiet: bool) -> None:
     """Predict human pass and churn rates of game levels from AI gameplay, with uncertainty.
 
     Data flows one way: game -> runs -> features -> predictors -> reports.

@@ -16,6 +16,7 @@ from pathlib import Path
 import click
 
 from ..virtual_humans import BUNDLED_DIR as DEFAULT_DIR
+from ._progress import quiet
 
 
 def _out_option(help_text: str):
@@ -93,7 +94,7 @@ def curves(
     out = Path(out_dir)
     _check_resume_settings(out / "skill_curves_settings.json", settings.to_dict())
     plays = estimate_skill_curves(
-        ladder()[:n_levels], out / "skill_plays", settings, workers=workers
+        ladder()[:n_levels], out / "skill_plays", settings, workers=workers, progress=not quiet()
     )
     skill_curves = curves_from_plays(plays)
     _write_curves(skill_curves, out / "skill_curves.csv")

@@ -154,6 +154,7 @@ def evaluate(
     from ..predictors.settings import SamplerSettings
     from ..studies.evaluation import evaluate as run_grid
     from ..tables.io import read_human, read_runs, write_table
+    from ._progress import quiet
 
     runs, human = read_runs(runs_path), read_human(human_path)
     present = sorted(runs["agent"].unique())
@@ -189,7 +190,7 @@ def evaluate(
             seed=seed,
             last_fit_level=last_fit_level,
             cache_dir=cache,
-            progress=True,
+            progress=not quiet(),
         )
         sub = folder / name
         table = result.table1()

@@ -91,11 +91,11 @@ def features(
     rate (the paper's Figure 2), as a table and a PNG.
     """
     import pandas as pd
-    from tqdm.auto import tqdm
 
     from ..features import compute_features
     from ..features.correlation import best_run_correlation
     from ..tables.io import read_human, read_runs, write_table
+    from ._progress import progress_bar
 
     tables = [read_runs(p, n_levels=n_levels) for p in runs_paths]
     runs = pd.concat(tables, ignore_index=True) if len(tables) > 1 else tables[0]
@@ -109,7 +109,7 @@ def features(
     lines = [f"# Features of {', '.join(f'`{p}`' for p in runs_paths)}", ""]
     lines += ["| agent | feature set | levels | columns | file |", "|---|---|---|---|---|"]
     jobs = [(a, fs) for a in agents for fs in feature_sets]
-    for agent, fs in tqdm(jobs, desc="features", unit="table", disable=len(jobs) < 4):
+    for agent, fs in progress_bar(jobs, desc="features", unit="table", disable=len(jobs) < 4):
         table = compute_features(
             runs,
             agent,

@@ -17,6 +17,7 @@ from ..reports.posterior import (
     write_report,
 )
 from ._options import grid_options, sampler_options
+from ._progress import progress_bar
 
 if TYPE_CHECKING:
     from ..population.typegrid import TypeGrid
@@ -102,8 +103,6 @@ def fit(
     retention.csv with intervals, diagnostics.md, plots (PNG) and report.md linking them.
     Warns in plain words when a diagnostic is off.
     """
-    from tqdm.auto import tqdm
-
     from ..inference.diagnostics import diagnose
     from ..inference.model_store import (
         MODEL_FILES,
@@ -124,7 +123,7 @@ def fit(
     # keeps every file in it from one run, and a fit that fails or is killed leaves the
     # previous one as it was. Files in OUT that fit does not write are carried over.
     with atomic_folder(out_dir, owned=(*MODEL_FILES, *FIT_OUTPUTS)) as work:
-        steps = tqdm(total=5, desc="fit", unit="step", disable=None)
+        steps = progress_bar(total=5, desc="fit", unit="step", disable=None)
         steps.set_postfix_str("reading tables")
         features, source = features_from(features_path, runs_paths, agent, feature_set)
         human = read_human(human_path, n_levels=len(features))

@@ -9,6 +9,7 @@ import click
 
 from ..virtual_humans import BUNDLED_DIR as BUNDLED
 from ._options import grid_options, review_options, sampler_options
+from ._progress import progress_bar
 
 
 @click.command()
@@ -100,7 +101,6 @@ def forecast(
     diagnostics in plain words, plots, report.md and a self-contained report.html to OUT.
     """
     import pandas as pd
-    from tqdm.auto import tqdm
 
     from ..features import compute_features
     from ..inference.diagnostics import diagnose
@@ -136,7 +136,7 @@ def forecast(
             )
         runs_paths = tuple(str(BUNDLED / f"runs_{a}.parquet") for a in wanted)
     human_path = human_path or str(BUNDLED / "human.csv")
-    steps = tqdm(total=4, desc="forecast", unit="step", disable=None)
+    steps = progress_bar(total=4, desc="forecast", unit="step", disable=None)
     steps.set_postfix_str("features")
     runs = pd.concat([read_runs(p) for p in runs_paths], ignore_index=True)
     human = read_human(human_path)

@@ -50,12 +50,12 @@ def ladder() -> None:
 )
 def generate(seed: int | None, n_levels: int, out: str | None) -> None:
     """Generate levels 1..N deterministically and write them as JSON files."""
-    from tqdm import tqdm
+    from ._progress import progress_bar
 
     env = _env()
     seed = env.LADDER_SEED if seed is None else seed
     folder = Path(out) if out else Path(env.__file__).parent / "levels"
-    with tqdm(total=n_levels, desc="calibrating levels", unit="level") as bar:
+    with progress_bar(total=n_levels, desc="calibrating levels", unit="level") as bar:
         levels = env.generate_ladder(seed, n_levels, progress=lambda _: bar.update())
     paths = env.write_ladder(levels, folder)
     click.echo(f"wrote {len(paths)} levels (seed {seed}) to {folder}")

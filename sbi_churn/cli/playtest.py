@@ -11,6 +11,7 @@ from ._options import (
     iterations_option,
     levels_folder_option,
 )
+from ._progress import quiet
 
 AGENT_NAMES = [
     "ppo",
@@ -114,6 +115,7 @@ def playtest(
         backend=backend,
         address=address,
         chunk_size=chunk_size,
+        progress=not quiet(),
     )
     click.echo(
         f"{out}: {len(table)} runs of {agent} on {table['level'].nunique()} levels, "

@@ -11,6 +11,7 @@ from ._options import (
     iterations_option,
     levels_folder_option,
 )
+from ._progress import quiet
 
 
 @click.command()
@@ -99,5 +100,6 @@ def table2(
         planning_fidelity=planning_fidelity,
         levels_folder=levels_folder,
         methods=tuple(m.strip() for m in methods.split(",") if m.strip()),
+        progress=not quiet(),
     )
     click.echo(markdown)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from ._options import fidelity_option, levels_folder_option
+from ._progress import quiet
 
 
 @click.command("train-ppo")
@@ -121,5 +122,5 @@ def train(
         move_budget_multiplier=move_multiplier,
         levels_folder=levels_folder,
     )
-    path = train_ppo(config, env, parse_levels(levels), out, resume=not fresh)
+    path = train_ppo(config, env, parse_levels(levels), out, resume=not fresh, progress=not quiet())
     click.echo(f"{path}: checkpoint written (curve in {path / 'curve.png'}).")
