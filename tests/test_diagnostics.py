@@ -164,3 +164,29 @@ def test_markdown_lists_warnings_sampler_and_parameters():
     assert "| 0 | 1 |" in text  # chain 0: one divergence
     assert "## PSIS-LOO" in text and "## Scalar parameters" in text
     assert "| mu |" in text and "| eps | 6 |" in text
+
+
+def test_chains_in_different_places_make_the_intervals_not_usable_in_words():
+    from sbi_churn.reports.html import convergence_verdict
+
+    mu = np.random.default_rng(1).standard_normal((N_CHAINS, N_DRAWS))
+    mu[2] += 3.0  # one chain found another answer
+    report = diagnose(_posterior(posterior__mu=mu))
+    words = report.disagreement()
+    assert words is not None and "mu (" in words and "not usable" in words
+    assert convergence_verdict(report)["verdict"].startswith("Not usable.")
+    mild = np.random.default_rng(1).standard_normal((N_CHAINS, N_DRAWS))
+    mild[2] += 0.35  # R-hat just over 1.01: more draws, not a different answer
+    report = diagnose(_posterior(posterior__mu=mild))
+    assert not report.ok and report.disagreement() is None
+    assert diagnose(_posterior()).disagreement() is None
+
+
+def test_a_report_of_disagreeing_chains_says_so_before_anything_else(tmp_path):
+    from sbi_churn.reports.posterior import write_report
+
+    mu = np.random.default_rng(1).standard_normal((N_CHAINS, N_DRAWS))
+    mu[0] -= 3.0
+    report = diagnose(_posterior(posterior__mu=mu))
+    text = write_report(tmp_path, title="t", lines=[], files={}, report=report).read_text()
+    assert "**Diagnostics: The chains disagree (R-hat above 1.1 for mu" in text

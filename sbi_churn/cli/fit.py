@@ -175,5 +175,9 @@ def fit(
         click.secho(f"Warning: {warning}", fg="yellow", err=True)
     for note in report.notes:
         click.echo(f"Note: not checked: {note}", err=True)
+    disagree = report.disagreement()
+    if disagree:
+        click.secho(f"Not usable: {disagree}", fg="red", bold=True, err=True)
     verdict = "all diagnostics passed" if report.ok else f"{len(report.warnings)} warning(s)"
+    verdict += "; the chains disagree, intervals not usable" if disagree else ""
     click.echo(f"Wrote {out_dir / 'report.md'} ({verdict}).")

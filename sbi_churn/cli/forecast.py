@@ -265,7 +265,11 @@ def forecast(
     click.echo(scores_md)
     for warning in report.warnings:
         click.secho(f"Warning: {warning}", fg="yellow", err=True)
+    disagree = report.disagreement()
+    if disagree:
+        click.secho(f"Not usable: {disagree}", fg="red", bold=True, err=True)
     verdict = "all diagnostics passed" if report.ok else f"{len(report.warnings)} warning(s)"
+    verdict += "; the chains disagree, intervals not usable" if disagree else ""
     flagged = int(review["flagged"].sum())
     click.echo(
         f"{flagged} of {len(review)} new level(s) to review: {out_dir / 'levels_to_review.csv'}"

@@ -30,10 +30,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..predictors.chains import stuck_chain_message, stuck_chains
+from ..predictors.chains import stuck_chain_headline, stuck_chain_message, stuck_chains
 from . import arviz_compat as azc
 
 __all__ = [
+    "DISAGREE_R_HAT",
     "LOO_INVALID",
     "LOO_MIN_DRAWS",
     "THRESHOLDS",
@@ -56,6 +57,9 @@ LOO_INVALID = (
     "`sbi-churn diagnose --loo` runs it anyway."
 )
 THRESHOLDS = {"r_hat": 1.01, "ess_bulk": 400.0, "ess_tail": 400.0, "bfmi": 0.3, "pareto_k": 0.7}
+#: R-hat above which the chains are taken to have found different answers (not merely to need
+#: more draws): the report then says its intervals are not usable.
+DISAGREE_R_HAT = 1.1
 
 
 @dataclass
@@ -96,6 +100,31 @@ class DiagnosticsReport:
     def ok(self) -> bool:
         """True when every check passed."""
         return not self.warnings
+
+    def disagreement(self) -> str | None:
+        """Plain words when the chains found different answers, else ``None``.
+
+        That is a chain that never moved, or an R-hat above :data:`DISAGREE_R_HAT` (the chains'
+        spreads differ by more than a tenth of their pooled spread): more draws will not fix
+        it, the chains sit in different regions (several modes, or one chain stuck in a
+        corner), and the pooled draws mix them, so intervals from them are not usable.
+        """
+        worst = self.by_variable()["r_hat_max"].dropna()
+        high = worst[worst > DISAGREE_R_HAT].sort_values(ascending=False)
+        if not (len(high) or self.stuck_chains):
+            return None
+        why = []
+        if len(high):
+            names = ", ".join(f"{name} ({value:.2f})" for name, value in high.iloc[:3].items())
+            why.append(f"R-hat above {DISAGREE_R_HAT} for {names}")
+        if self.stuck_chains:
+            why.append(stuck_chain_headline(self.stuck_chains, self.n_chains))
+        return (
+            f"The chains disagree ({'; '.join(why)}): they found different answers, and the "
+            "intervals mix them, so they are not usable. Do not act on these numbers: refit "
+            "with more warm-up (--warmup), another --seed, or --residual-centre pilot with "
+            "--target-accept 0.95, and check that the chains then agree."
+        )
 
     def by_variable(self) -> pd.DataFrame:
         """Worst case per variable: max R-hat, min bulk and tail ESS, number of entries."""

@@ -44,7 +44,10 @@ def convergence_verdict(report: Any) -> dict[str, Any]:
             "rows": [],
         }
     by_variable = report.by_variable()
-    if report.ok:
+    disagree = report.disagreement()
+    if disagree:
+        verdict = f"Not usable. {disagree}"
+    elif report.ok:
         verdict = (
             f"The sampler converged: the {report.n_chains} chain(s) agree (R-hat at most "
             f"{THRESHOLDS['r_hat']}), every parameter has at least {THRESHOLDS['ess_bulk']:.0f} "

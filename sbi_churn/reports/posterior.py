@@ -125,8 +125,13 @@ def write_report(
     """A short ``report.md``: what was done, the verdict, warnings, links to every output."""
     text = [f"# {title}", "", *lines, ""]
     if report is not None:
+        disagree = report.disagreement()
         if report.ok:
             text += ["**Diagnostics: all checks passed.**", ""]
+        elif disagree:
+            text += [f"**Diagnostics: {disagree}**", ""]
+            text += [f"- {w}" for w in report.warnings]
+            text.append("")
         else:
             text += ["**Diagnostics: some checks failed — read before using the results.**", ""]
             text += [f"- {w}" for w in report.warnings]
