@@ -150,3 +150,20 @@ def test_fit_computes_its_features_from_runs_tables_as_forecast_does(job, tmp_pa
     no_set = [*args[:7], "--out", str(tmp_path / "other")]  # --agent but no --feature-set
     missing = CliRunner().invoke(main, no_set)
     assert missing.exit_code != 0 and "--runs needs --agent and --feature-set" in missing.output
+
+
+def test_forecast_replaces_its_folder_whole_and_refuses_a_folder_not_its_own(job, tmp_path):
+    _, out, _ = job
+    folder = out.parent
+    other = tmp_path / "notes"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    args = ["forecast", "--runs", str(folder / "runs.parquet")]
+    args += ["--human", str(folder / "human.csv"), "--out", str(other)]
+    refused = CliRunner().invoke(main, args)
+    assert refused.exit_code != 0 and "Error:" in refused.output
+    assert sorted(p.name for p in other.iterdir()) == ["notes.txt"]  # nothing written or moved
+    # The job's own folder: every output of one run, none left from elsewhere, no temporary.
+    names = {p.name for p in out.iterdir()}
+    assert {"model.json", "report.md", "report.html", "levels_to_review.csv"} <= names
+    assert not [p for p in folder.iterdir() if p.name.startswith(".out.tmp")]

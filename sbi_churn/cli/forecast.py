@@ -11,6 +11,24 @@ from ..virtual_humans import BUNDLED_DIR as BUNDLED
 from ._options import grid_options, review_options, sampler_options
 from ._progress import progress_bar
 
+#: What forecast writes besides the stored model (plots included): an old copy of one of these
+#: that a new forecast did not write (a point predictor dropped) is from an older run, so it
+#: is not carried over.
+FORECAST_OUTPUTS = (
+    "report.md",
+    "report.html",
+    "levels_to_review.csv",
+    "point_predictions.csv",
+    "forecast.png",
+    "predictions.csv",
+    "scores.csv",
+    "retention.csv",
+    "diagnostics.md",
+    "trace_rank.png",
+    "ppc_levels.png",
+    "retention.png",
+)
+
 
 @click.command()
 @click.option(
@@ -104,7 +122,12 @@ def forecast(
 
     from ..features import compute_features
     from ..inference.diagnostics import diagnose
-    from ..inference.model_store import predictor_to_arviz, save_model
+    from ..inference.model_store import (
+        MODEL_FILES,
+        atomic_folder,
+        predictor_to_arviz,
+        write_model_files,
+    )
     from ..plots.forecast import plot_forecast
     from ..predictors.bayesian import BayesianPopulationPredictor
     from ..reports.html import write_html_report
@@ -136,128 +159,132 @@ def forecast(
             )
         runs_paths = tuple(str(BUNDLED / f"runs_{a}.parquet") for a in wanted)
     human_path = human_path or str(BUNDLED / "human.csv")
-    steps = progress_bar(total=4, desc="forecast", unit="step", disable=None)
-    steps.set_postfix_str("features")
-    runs = pd.concat([read_runs(p) for p in runs_paths], ignore_index=True)
-    human = read_human(human_path)
-    features = compute_features(runs, agent, feature_set, n_levels=int(runs["level"].max()))
-    steps.update()
-    steps.set_postfix_str(
-        f"fitting ({sampler.chains} chains x {sampler.warmup}+{sampler.draws})"
-        + "".join(f", {name}" for name in others)
-    )
-    bayesian = BayesianPopulationPredictor.from_settings(
-        sampler, grid, position_trend=position_trend
-    )
-    result = forecast_new_levels(
-        features,
-        human,
-        last_fit_level=last_fit_level,
-        interval=interval,
-        bayesian=bayesian,
-        compare=others,
-    )
-    steps.update()
-    steps.set_postfix_str("diagnostics")
-    posterior = predictor_to_arviz(result.bayesian)
-    save_model(result.bayesian, out_dir, arviz_obj=posterior)
-    report = diagnose(posterior, var_names=model_parameters(posterior), loo=False)
-    write_diagnostics(report, out_dir)
-    steps.update()
-    steps.set_postfix_str("tables and plots")
-    write_table(features, out_dir / "features.csv")
-    write_table(result.predictions.reset_index(), out_dir / "predictions.csv")
-    write_table(result.scores.reset_index(), out_dir / "scores.csv")
-    retention = result.bayesian.retention_curve(features, interval=interval)
-    write_table(retention.reset_index(), out_dir / "retention.csv")
-    plots = write_plots(posterior, retention, out_dir, observed_human=human)
-    released = human[human["level"] <= last_fit_level]
-    review = write_levels_to_review(
-        result.bayesian,
-        features,
-        released,
-        [int(level) for level in features["level"] if level not in set(released["level"])],
-        out_dir,
-        interval=interval,
-        churn_threshold=churn_threshold,
-        pass_threshold=pass_threshold,
-        point_predictions=result.point_predictions,
-    )
-    if result.point_predictions:
-        write_point_predictions(result.point_predictions, out_dir)
-    plot_forecast(result.predictions, out_dir / "forecast.png", last_fit_level=last_fit_level)
-    steps.update()
-    steps.close()
+    # Every output is written into a temporary sibling folder that replaces OUT in one rename
+    # at the end, under a lock taken here, before the fit: a second forecast into the same
+    # OUT is refused at once, and one that fails or is killed leaves the previous outputs.
+    with atomic_folder(out_dir, owned=(*MODEL_FILES, *FORECAST_OUTPUTS)) as work:
+        steps = progress_bar(total=4, desc="forecast", unit="step", disable=None)
+        steps.set_postfix_str("features")
+        runs = pd.concat([read_runs(p) for p in runs_paths], ignore_index=True)
+        human = read_human(human_path)
+        features = compute_features(runs, agent, feature_set, n_levels=int(runs["level"].max()))
+        steps.update()
+        steps.set_postfix_str(
+            f"fitting ({sampler.chains} chains x {sampler.warmup}+{sampler.draws})"
+            + "".join(f", {name}" for name in others)
+        )
+        bayesian = BayesianPopulationPredictor.from_settings(
+            sampler, grid, position_trend=position_trend
+        )
+        result = forecast_new_levels(
+            features,
+            human,
+            last_fit_level=last_fit_level,
+            interval=interval,
+            bayesian=bayesian,
+            compare=others,
+        )
+        steps.update()
+        steps.set_postfix_str("diagnostics")
+        posterior = predictor_to_arviz(result.bayesian)
+        write_model_files(result.bayesian, work, arviz_obj=posterior)
+        report = diagnose(posterior, var_names=model_parameters(posterior), loo=False)
+        write_diagnostics(report, work)
+        steps.update()
+        steps.set_postfix_str("tables and plots")
+        write_table(features, work / "features.csv")
+        write_table(result.predictions.reset_index(), work / "predictions.csv")
+        write_table(result.scores.reset_index(), work / "scores.csv")
+        retention = result.bayesian.retention_curve(features, interval=interval)
+        write_table(retention.reset_index(), work / "retention.csv")
+        plots = write_plots(posterior, retention, work, observed_human=human)
+        released = human[human["level"] <= last_fit_level]
+        review = write_levels_to_review(
+            result.bayesian,
+            features,
+            released,
+            [int(level) for level in features["level"] if level not in set(released["level"])],
+            work,
+            interval=interval,
+            churn_threshold=churn_threshold,
+            pass_threshold=pass_threshold,
+            point_predictions=result.point_predictions,
+        )
+        if result.point_predictions:
+            write_point_predictions(result.point_predictions, work)
+        plot_forecast(result.predictions, work / "forecast.png", last_fit_level=last_fit_level)
+        steps.update()
+        steps.close()
 
-    scores_md = _scores_markdown(result.scores, interval)
-    held = result.predictions[result.predictions["role"] == "held back"]
-    wall = time.perf_counter() - start
-    write_report(
-        out_dir,
-        title="Forecast of new levels",
-        lines=[
-            f"Features: {feature_set} of `{agent}` from {', '.join(f'`{p}`' for p in runs_paths)}."
-            f" Telemetry: `{human_path}`.",
-            f"Fitted on the telemetry of levels <= {last_fit_level}; levels "
-            f"{int(held.index.min())}-{int(held.index.max())} ({len(held)} with telemetry) "
-            f"forecast as if new and checked against their held-back telemetry. "
-            f"NUTS {sampler.describe()}, type grid {grid.n_skill} skills x "
-            f"{grid.max_failures} failures; "
-            f"difficulty trend in level position {'on' if position_trend else 'off'}; "
-            f"{residual_coordinates(result.bayesian)}; "
-            f"{interval:.0%} credible intervals. Wall time {wall:.0f} s.",
-            *design_notes(result.bayesian, result.predictions),
-            "",
-            "![forecast](forecast.png)",
-            "",
-            "Scores on the held-back levels (coverage: share inside the interval):",
-            "",
-            scores_md,
-            "",
-            *review_markdown(review),
-        ],
-        files={
-            "interactive report (one file, opens offline)": "report.html",
-            "levels to review": "levels_to_review.csv",
-            "forecast figure": "forecast.png",
-            "predictions with intervals and held-back truth": "predictions.csv",
-            **({"point predictors' predictions": "point_predictions.csv"} if others else {}),
-            "scores": "scores.csv",
-            "retention curve with intervals (table)": "retention.csv",
-            "features used": "features.csv",
-            "posterior (netCDF, ArviZ)": "posterior.nc",
-            "stored model for `sbi-churn predict`": "model.json",
-            "diagnostics": "diagnostics.md",
-            **plots,
-        },
-        report=report,
-    )
-    write_html_report(
-        out_dir,
-        title="Forecast of new levels",
-        summary=[
-            f"Fitted on the telemetry of levels <= {last_fit_level} ({feature_set} features of "
-            f"{agent}); levels {int(held.index.min())}-{int(held.index.max())} forecast as if "
-            "new and checked against their held-back telemetry.",
-        ],
-        predictions=result.predictions,
-        retention=retention,
-        review=review,
-        diagnostics=report,
-        point_predictions=result.point_predictions,
-        observed_retention=observed_retention(human),
-        last_fit_level=last_fit_level,
-        interval=interval,
-        files={
-            "levels to review": "levels_to_review.csv",
-            "predictions with intervals": "predictions.csv",
-            "point predictors' predictions": "point_predictions.csv",
-            "retention curve": "retention.csv",
-            "scores": "scores.csv",
-            "features": "features.csv",
-            "the Markdown report": "report.md",
-        },
-    )
+        scores_md = _scores_markdown(result.scores, interval)
+        held = result.predictions[result.predictions["role"] == "held back"]
+        wall = time.perf_counter() - start
+        sources = ", ".join(f"`{p}`" for p in runs_paths)
+        write_report(
+            work,
+            title="Forecast of new levels",
+            lines=[
+                f"Features: {feature_set} of `{agent}` from {sources}. Telemetry: `{human_path}`.",
+                f"Fitted on the telemetry of levels <= {last_fit_level}; levels "
+                f"{int(held.index.min())}-{int(held.index.max())} ({len(held)} with telemetry) "
+                f"forecast as if new and checked against their held-back telemetry. "
+                f"NUTS {sampler.describe()}, type grid {grid.n_skill} skills x "
+                f"{grid.max_failures} failures; "
+                f"difficulty trend in level position {'on' if position_trend else 'off'}; "
+                f"{residual_coordinates(result.bayesian)}; "
+                f"{interval:.0%} credible intervals. Wall time {wall:.0f} s.",
+                *design_notes(result.bayesian, result.predictions),
+                "",
+                "![forecast](forecast.png)",
+                "",
+                "Scores on the held-back levels (coverage: share inside the interval):",
+                "",
+                scores_md,
+                "",
+                *review_markdown(review),
+            ],
+            files={
+                "interactive report (one file, opens offline)": "report.html",
+                "levels to review": "levels_to_review.csv",
+                "forecast figure": "forecast.png",
+                "predictions with intervals and held-back truth": "predictions.csv",
+                **({"point predictors' predictions": "point_predictions.csv"} if others else {}),
+                "scores": "scores.csv",
+                "retention curve with intervals (table)": "retention.csv",
+                "features used": "features.csv",
+                "posterior (netCDF, ArviZ)": "posterior.nc",
+                "stored model for `sbi-churn predict`": "model.json",
+                "diagnostics": "diagnostics.md",
+                **plots,
+            },
+            report=report,
+        )
+        write_html_report(
+            work,
+            title="Forecast of new levels",
+            summary=[
+                f"Fitted on the telemetry of levels <= {last_fit_level} ({feature_set} features of "
+                f"{agent}); levels {int(held.index.min())}-{int(held.index.max())} forecast as if "
+                "new and checked against their held-back telemetry.",
+            ],
+            predictions=result.predictions,
+            retention=retention,
+            review=review,
+            diagnostics=report,
+            point_predictions=result.point_predictions,
+            observed_retention=observed_retention(human),
+            last_fit_level=last_fit_level,
+            interval=interval,
+            files={
+                "levels to review": "levels_to_review.csv",
+                "predictions with intervals": "predictions.csv",
+                "point predictors' predictions": "point_predictions.csv",
+                "retention curve": "retention.csv",
+                "scores": "scores.csv",
+                "features": "features.csv",
+                "the Markdown report": "report.md",
+            },
+        )
     click.echo(
         f"\nForecast of levels {int(held.index.min())}-{int(held.index.max())} "
         f"(fitted on levels <= {last_fit_level}), held-back scores:\n"
