@@ -240,7 +240,12 @@ def quick_fit(stored, monkeypatch):
     root, fit = stored
     loaded = load_model(fit)
     monkeypatch.setattr(loaded, "fit", lambda features, human: loaded)
-    monkeypatch.setattr(bayesian, "BayesianPopulationPredictor", lambda **settings: loaded)
+
+    def stored_fit(**settings):  # the predictor class, however it is built: the stored fit
+        return loaded
+
+    stored_fit.from_settings = lambda sampler, grid=None, **params: loaded
+    monkeypatch.setattr(bayesian, "BayesianPopulationPredictor", stored_fit)
 
     def args(out: Path) -> list[str]:
         inputs = ["--features", str(root / "features.csv"), "--human", str(root / "human.csv")]

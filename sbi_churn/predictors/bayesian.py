@@ -50,7 +50,7 @@ from ..population.typegrid import DEFAULT_GRID, TypeGrid
 from ..tables.errors import SbiChurnError, SbiChurnWarning, TableError
 from .base import RatePredictor
 from .bayes_predictive import PredictiveMixin
-from .settings import SamplerSettings
+from .settings import SamplerSettings, check_residual_centre, check_scale_precision
 
 __all__ = [
     "BayesianPopulationPredictor",
@@ -525,50 +525,6 @@ def _mass_structure(dense_mass: bool | str) -> bool | list[tuple[str, ...]]:
     if isinstance(dense_mass, bool):
         return dense_mass
     raise SbiChurnError(f"dense_mass must be True, False or 'globals'; got {dense_mass!r}")
-
-
-def check_scale_precision(value: float | str) -> float | str:
-    """``"pilot"`` or a positive finite float, else an error naming the value (the one rule
-    for ``scale_precision``, used by the predictor, the CLI and the SBC benchmark)."""
-    if value == "pilot":
-        return value
-    try:
-        kappa_0 = float(value)
-    except (TypeError, ValueError):
-        kappa_0 = float("nan")
-    if not (np.isfinite(kappa_0) and kappa_0 > 0):
-        raise SbiChurnError(f"scale_precision must be a positive number or 'pilot'; got {value!r}")
-    return kappa_0
-
-
-def check_residual_centre(value: Any, n_observed: int | None = None) -> Any:
-    """``None``, ``"pilot"`` or a :class:`~sbi_churn.population.centring.ResidualCentre`
-    (from one or a mapping with its fields, ``residual`` holding ``n_observed`` numbers),
-    else an error naming what is wrong."""
-    from ..population.centring import ResidualCentre
-
-    if value is None or value == "pilot":
-        return value
-    if isinstance(value, ResidualCentre):
-        fields = value.to_dict()
-    elif isinstance(value, dict) and set(value) == {"residual", "pass_precision", "difficulty_sd"}:
-        fields = value
-    else:
-        raise SbiChurnError(
-            "residual_centre must be None, 'pilot' or a mapping with residual, pass_precision "
-            f"and difficulty_sd; got {value!r:.200}"
-        )
-    try:
-        centre = ResidualCentre(**fields)
-    except (TypeError, ValueError) as error:
-        raise SbiChurnError(f"bad residual_centre: {error}") from None
-    if n_observed is not None and centre.residual.size != n_observed:
-        raise SbiChurnError(
-            f"residual_centre has {centre.residual.size} residuals but the Human table has "
-            f"{n_observed} levels with telemetry; a centre belongs to the telemetry it was "
-            "fitted on"
-        )
-    return centre
 
 
 def _to_host(arrays: dict) -> dict[str, np.ndarray]:

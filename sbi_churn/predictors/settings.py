@@ -10,9 +10,11 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from ..tables.errors import SbiChurnError
 
-__all__ = ["SamplerSettings"]
+__all__ = ["SamplerSettings", "check_residual_centre", "check_scale_precision"]
 
 
 @dataclass(frozen=True)
@@ -37,8 +39,6 @@ class SamplerSettings:
     residual_centre: str | None = None
 
     def __post_init__(self) -> None:
-        from .bayesian import check_residual_centre, check_scale_precision
-
         for name in ("chains", "warmup", "draws", "max_tree_depth"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -76,3 +76,47 @@ class SamplerSettings:
     def replace(self, **changes: Any) -> SamplerSettings:
         """A copy with ``changes`` (checked like the original)."""
         return dataclasses.replace(self, **changes)
+
+
+def check_scale_precision(value: float | str) -> float | str:
+    """``"pilot"`` or a positive finite float, else an error naming the value (the one rule
+    for ``scale_precision``, used by the predictor, the CLI and the SBC benchmark)."""
+    if value == "pilot":
+        return value
+    try:
+        kappa_0 = float(value)
+    except (TypeError, ValueError):
+        kappa_0 = float("nan")
+    if not (np.isfinite(kappa_0) and kappa_0 > 0):
+        raise SbiChurnError(f"scale_precision must be a positive number or 'pilot'; got {value!r}")
+    return kappa_0
+
+
+def check_residual_centre(value: Any, n_observed: int | None = None) -> Any:
+    """``None``, ``"pilot"`` or a :class:`~sbi_churn.population.centring.ResidualCentre`
+    (from one or a mapping with its fields, ``residual`` holding ``n_observed`` numbers),
+    else an error naming what is wrong."""
+    from ..population.centring import ResidualCentre
+
+    if value is None or value == "pilot":
+        return value
+    if isinstance(value, ResidualCentre):
+        fields = value.to_dict()
+    elif isinstance(value, dict) and set(value) == {"residual", "pass_precision", "difficulty_sd"}:
+        fields = value
+    else:
+        raise SbiChurnError(
+            "residual_centre must be None, 'pilot' or a mapping with residual, pass_precision "
+            f"and difficulty_sd; got {value!r:.200}"
+        )
+    try:
+        centre = ResidualCentre(**fields)
+    except (TypeError, ValueError) as error:
+        raise SbiChurnError(f"bad residual_centre: {error}") from None
+    if n_observed is not None and centre.residual.size != n_observed:
+        raise SbiChurnError(
+            f"residual_centre has {centre.residual.size} residuals but the Human table has "
+            f"{n_observed} levels with telemetry; a centre belongs to the telemetry it was "
+            "fitted on"
+        )
+    return centre
