@@ -11,6 +11,9 @@ global sites per wall second, warm-up and compilation included; beside it max R-
 and tail ESS, divergences and gradient evaluations.
 
     python benchmarks/studies/bench_samplers.py --worlds bundled --warmup 250 --draws 250
+
+nutpie is not a dependency of the package: ``pip install nutpie==0.16.8`` (the last release
+for Python 3.11) before running its rows; ``--samplers numpyro`` runs without it.
 """
 
 from __future__ import annotations
