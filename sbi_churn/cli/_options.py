@@ -36,11 +36,14 @@ def stacked(options: list):
     return decorate
 
 
-def _gathered(options: list, names: tuple[str, ...], key: str, build):
+def _gathered(options: list, key: str, build):
     """``options`` whose values reach the command as one argument ``key``, ``build(values)``
     of the values by option name (the command's other arguments pass through)."""
 
     def decorate(command):
+        # The options' own parameter names (click's, from the flags), read off a bare function.
+        names = [param.name for param in stacked(options)(lambda: None).__click_params__]
+
         @functools.wraps(command)
         def gathered(*args, **kwargs):
             kwargs[key] = build({name: kwargs.pop(name) for name in names})
@@ -49,18 +52,6 @@ def _gathered(options: list, names: tuple[str, ...], key: str, build):
         return stacked(options)(gathered)
 
     return decorate
-
-
-SAMPLER_OPTIONS = (
-    "chains",
-    "warmup",
-    "draws",
-    "seed",
-    "target_accept",
-    "max_tree_depth",
-    "scale_precision",
-    "residual_centre",
-)
 
 
 def sampler_options(warmup: int, draws: int):
@@ -116,7 +107,7 @@ def sampler_options(warmup: int, draws: int):
 
         return SamplerSettings(**values)
 
-    return _gathered(options, SAMPLER_OPTIONS, "sampler", build)
+    return _gathered(options, "sampler", build)
 
 
 def grid_options():
@@ -144,7 +135,7 @@ def grid_options():
     def build(values):
         return TypeGrid(values["grid_skill"], values["grid_failures"])
 
-    return _gathered(options, ("grid_skill", "grid_failures"), "grid", build)
+    return _gathered(options, "grid", build)
 
 
 def review_options():

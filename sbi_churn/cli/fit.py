@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 import click
 
 from ..reports.posterior import (
+    REPORT_FILES,
     design_notes,
     model_parameters,
     residual_coordinates,
@@ -18,6 +19,7 @@ from ..reports.posterior import (
 )
 from ._options import grid_options, sampler_options
 from ._progress import progress_bar
+from ._verdict import echo_verdict
 
 if TYPE_CHECKING:
     from ..population.typegrid import TypeGrid
@@ -25,15 +27,7 @@ if TYPE_CHECKING:
 
 #: What fit writes besides the stored model. An old copy of one of these that a refit does not
 #: write again (a plot it skipped) is from an older run, so it is not carried over.
-FIT_OUTPUTS = (
-    "predictions.csv",
-    "retention.csv",
-    "diagnostics.md",
-    "report.md",
-    "trace_rank.png",
-    "ppc_levels.png",
-    "retention.png",
-)
+FIT_OUTPUTS = REPORT_FILES
 
 
 @click.command()
@@ -175,9 +169,5 @@ def fit(
         click.secho(f"Warning: {warning}", fg="yellow", err=True)
     for note in report.notes:
         click.echo(f"Note: not checked: {note}", err=True)
-    disagree = report.disagreement()
-    if disagree:
-        click.secho(f"Not usable: {disagree}", fg="red", bold=True, err=True)
-    verdict = "all diagnostics passed" if report.ok else f"{len(report.warnings)} warning(s)"
-    verdict += "; the chains disagree, intervals not usable" if disagree else ""
+    verdict = echo_verdict(report)
     click.echo(f"Wrote {out_dir / 'report.md'} ({verdict}).")

@@ -10,23 +10,17 @@ import click
 from ..virtual_humans import BUNDLED_DIR as BUNDLED
 from ._options import grid_options, review_options, sampler_options
 from ._progress import progress_bar
+from ._verdict import echo_verdict
 
-#: What forecast writes besides the stored model (plots included): an old copy of one of these
-#: that a new forecast did not write (a point predictor dropped) is from an older run, so it
-#: is not carried over.
+#: What forecast writes besides the stored model and the report writers' files
+#: (``REPORT_FILES``): an old copy of one of these that a new forecast did not write (a point
+#: predictor dropped) is from an older run, so it is not carried over.
 FORECAST_OUTPUTS = (
-    "report.md",
     "report.html",
     "levels_to_review.csv",
     "point_predictions.csv",
     "forecast.png",
-    "predictions.csv",
     "scores.csv",
-    "retention.csv",
-    "diagnostics.md",
-    "trace_rank.png",
-    "ppc_levels.png",
-    "retention.png",
 )
 
 
@@ -132,6 +126,7 @@ def forecast(
     from ..predictors.bayesian import BayesianPopulationPredictor
     from ..reports.html import write_html_report
     from ..reports.posterior import (
+        REPORT_FILES,
         design_notes,
         model_parameters,
         residual_coordinates,
@@ -162,7 +157,7 @@ def forecast(
     # Every output is written into a temporary sibling folder that replaces OUT in one rename
     # at the end, under a lock taken here, before the fit: a second forecast into the same
     # OUT is refused at once, and one that fails or is killed leaves the previous outputs.
-    with atomic_folder(out_dir, owned=(*MODEL_FILES, *FORECAST_OUTPUTS)) as work:
+    with atomic_folder(out_dir, owned=(*MODEL_FILES, *REPORT_FILES, *FORECAST_OUTPUTS)) as work:
         steps = progress_bar(total=4, desc="forecast", unit="step", disable=None)
         steps.set_postfix_str("features")
         runs = pd.concat([read_runs(p) for p in runs_paths], ignore_index=True)
@@ -292,11 +287,7 @@ def forecast(
     click.echo(scores_md)
     for warning in report.warnings:
         click.secho(f"Warning: {warning}", fg="yellow", err=True)
-    disagree = report.disagreement()
-    if disagree:
-        click.secho(f"Not usable: {disagree}", fg="red", bold=True, err=True)
-    verdict = "all diagnostics passed" if report.ok else f"{len(report.warnings)} warning(s)"
-    verdict += "; the chains disagree, intervals not usable" if disagree else ""
+    verdict = echo_verdict(report)
     flagged = int(review["flagged"].sum())
     click.echo(
         f"{flagged} of {len(review)} new level(s) to review: {out_dir / 'levels_to_review.csv'}"

@@ -10,6 +10,7 @@ import pandas as pd
 from ..tables.io import write_table
 
 __all__ = [
+    "REPORT_FILES",
     "design_notes",
     "model_parameters",
     "write_diagnostics",
@@ -17,6 +18,18 @@ __all__ = [
     "write_predictions",
     "write_report",
 ]
+
+#: The files this module's writers make (write_predictions, write_diagnostics, write_plots,
+#: write_report): the output of a command that uses them all, besides the stored model.
+REPORT_FILES = (
+    "predictions.csv",
+    "retention.csv",
+    "diagnostics.md",
+    "report.md",
+    "trace_rank.png",
+    "ppc_levels.png",
+    "retention.png",
+)
 
 
 def model_parameters(posterior: Any) -> list[str] | None:
