@@ -307,7 +307,8 @@ def test_a_first_fit_that_dies_leaves_no_folder(tmp_path, quick_fit, monkeypatch
 HOLD = """
 import os, signal, sys, time
 from pathlib import Path
-from sbi_churn.inference.model_store import MODEL_FILES, atomic_folder
+from sbi_churn.inference.model_store import MODEL_FILES
+from sbi_churn.tables.output_folder import atomic_folder
 
 with atomic_folder(sys.argv[1], owned=MODEL_FILES) as work:
     (work / "model.json").write_text('{"format": 2, "half')

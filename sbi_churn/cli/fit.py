@@ -100,12 +100,12 @@ def fit(
     from ..inference.diagnostics import diagnose
     from ..inference.model_store import (
         MODEL_FILES,
-        atomic_folder,
         predictor_to_arviz,
         write_model_files,
     )
     from ..predictors.bayesian import BayesianPopulationPredictor
     from ..tables.io import read_human
+    from ..tables.output_folder import atomic_folder
     from ._inputs import features_from
 
     out_dir = Path(out)

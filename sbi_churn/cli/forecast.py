@@ -118,7 +118,6 @@ def forecast(
     from ..inference.diagnostics import diagnose
     from ..inference.model_store import (
         MODEL_FILES,
-        atomic_folder,
         predictor_to_arviz,
         write_model_files,
     )
@@ -139,6 +138,7 @@ def forecast(
     from ..studies.review import observed_retention
     from ..tables.errors import SbiChurnError
     from ..tables.io import read_human, read_runs, write_table
+    from ..tables.output_folder import atomic_folder
 
     start = time.perf_counter()
     out_dir = Path(out)
