@@ -19,26 +19,12 @@ from sbi_churn.agents.skill_curves import (
     estimate_skill_curves,
 )
 from sbi_churn.env import BlastGame, load_level
+from tiny_levels import level_data
 
 
 def _level(move_limit: int = 6, red: int = 12) -> object:
-    return load_level(
-        {
-            "schema": "sbi_churn/level-v1",
-            "name": "tiny",
-            "columns": 5,
-            "rows": 5,
-            "colors": ["red", "blue", "green"],
-            "spawn_weights": [1, 1, 1],
-            "move_limit": move_limit,
-            "goals": [
-                {"type": "color", "color": "red", "count": red},
-                {"type": "crate", "count": 1},
-            ],
-            "layout": [".....", ".....", ".....", "..1..", "....."],
-            "seed": 3,
-        }
-    )
+    goals = [{"type": "color", "color": "red", "count": red}, {"type": "crate", "count": 1}]
+    return load_level(level_data(move_limit=move_limit, goals=goals))
 
 
 def test_visible_features_describe_every_legal_move():
@@ -87,18 +73,13 @@ def test_skill_curves_resume_do_not_depend_on_the_workers_and_are_monotone(tmp_p
 
 def test_features_when_a_goal_colour_is_not_on_the_board():
     level = load_level(
-        {
-            "schema": "sbi_churn/level-v1",
-            "name": "no-green-yet",
-            "columns": 5,
-            "rows": 5,
-            "colors": ["red", "blue", "green"],
-            "spawn_weights": [1, 1, 1],
-            "move_limit": 5,
-            "goals": [{"type": "color", "color": "green", "count": 5}],
-            "layout": ["ababa", "babab", "aabba", "bbaab", "aabba"],
-            "seed": 1,
-        }
+        level_data(
+            name="no-green-yet",
+            move_limit=5,
+            goals=[{"type": "color", "color": "green", "count": 5}],
+            layout=["ababa", "babab", "aabba", "bbaab", "aabba"],
+            seed=1,
+        )
     )
     game = BlastGame(level, seed=0)
     assert not (game.color == 2).any()

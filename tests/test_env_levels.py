@@ -11,23 +11,21 @@ pytest.importorskip("gymnasium")
 
 from sbi_churn.env import LevelError, generate_ladder, ladder, load_level, write_level
 from sbi_churn.env.levels import level_to_dict
+from tiny_levels import level_data
 
 
 def small_level(**changes) -> dict:
-    data = {
-        "schema": "sbi_churn/level-v1",
-        "name": "tiny",
+    """A 6 x 6 level with boosters and two crates in its layout."""
+    six_by_six = {
         "columns": 6,
         "rows": 6,
         "colors": ["red", "green", "blue"],
-        "spawn_weights": [1, 1, 1],
         "move_limit": 10,
         "goals": [{"type": "color", "color": "red", "count": 10}, {"type": "crate", "count": 2}],
         "layout": ["......", "......", "..AB..", "......", ".1..2.", "......"],
         "seed": 7,
     }
-    data.update(changes)
-    return data
+    return level_data(**{**six_by_six, **changes})
 
 
 def test_a_valid_level_round_trips_through_json(tmp_path):

@@ -11,19 +11,9 @@ pytest.importorskip("gymnasium")
 from sbi_churn.env import BlastGame, load_level
 from sbi_churn.env.physics import RADIUS
 from sbi_churn.env.policies import random_policy
+from tiny_levels import level_data
 
-FULL_5X5 = {
-    "schema": "sbi_churn/level-v1",
-    "name": "full 5x5",
-    "columns": 5,
-    "rows": 5,
-    "colors": ["red", "blue", "green"],
-    "spawn_weights": [1, 1, 1],
-    "move_limit": 8,
-    "goals": [{"type": "color", "color": "red", "count": 12}, {"type": "crate", "count": 1}],
-    "layout": [".....", ".....", ".....", "..1..", "....."],
-    "seed": 3,
-}
+FULL_5X5 = level_data(name="full 5x5")
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
