@@ -2,38 +2,20 @@
 
 from __future__ import annotations
 
-import importlib.util
-
 import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
+from tiny_fits import N_LEVELS, N_TELEMETRY, tiny_fit
 
 from sbi_churn.cli import main
 from sbi_churn.inference import arviz_compat as azc
 
-pytestmark = pytest.mark.skipif(
-    importlib.util.find_spec("sbi_churn.predictors.bayesian") is None,
-    reason="the Bayesian population predictor is not in this checkout yet",
-)
-
-N_LEVELS, N_TELEMETRY = 10, 8
-
 
 @pytest.fixture(scope="module")
 def fitted(tmp_path_factory):
-    from sbi_churn.population.bayes_model import simulate_dataset
-    from sbi_churn.tables.io import write_table
-
     root = tmp_path_factory.mktemp("cli_fit")
-    features, human, _ = simulate_dataset(N_LEVELS, 2, seed=3)
-    write_table(features, root / "features.csv")
-    write_table(human[human["level"] <= N_TELEMETRY], root / "human.csv")
-    args = ["fit", "--features", str(root / "features.csv"), "--human", str(root / "human.csv")]
-    args += ["--out", str(root / "fit"), "--chains", "2", "--warmup", "40", "--draws", "40"]
-    args += ["--grid-skill", "6", "--grid-failures", "12"]
-    result = CliRunner().invoke(main, args)
-    assert result.exit_code == 0, result.output
+    features, result = tiny_fit(root, chains=2, draws=40, grid=(6, 12))
     return root, features, result
 
 

@@ -9,7 +9,6 @@ of an unknown format or missing a key; ``posterior.nc`` truncated or changed aft
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import json
 import os
 import shutil
@@ -23,34 +22,18 @@ import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
+from tiny_fits import N_LEVELS, N_TELEMETRY, tiny_fit
 
 from sbi_churn.cli import main
 from sbi_churn.inference import arviz_compat as azc
 from sbi_churn.tables.errors import SbiChurnError
 
-pytestmark = pytest.mark.skipif(
-    importlib.util.find_spec("sbi_churn.predictors.bayesian") is None,
-    reason="the Bayesian population predictor is not in this checkout yet",
-)
-
-N_LEVELS, N_TELEMETRY = 10, 8
-
 
 @pytest.fixture(scope="module")
 def stored(tmp_path_factory):
     """A tiny fit by ``sbi-churn fit``: (inputs folder, fit folder). Never modified."""
-    from sbi_churn.population.bayes_model import simulate_dataset
-    from sbi_churn.tables.io import write_table
-
     root = tmp_path_factory.mktemp("stored_fit")
-    features, human, _ = simulate_dataset(N_LEVELS, 2, seed=3)
-    write_table(features, root / "features.csv")
-    write_table(human[human["level"] <= N_TELEMETRY], root / "human.csv")
-    args = ["fit", "--features", str(root / "features.csv"), "--human", str(root / "human.csv")]
-    args += ["--out", str(root / "fit"), "--chains", "1", "--warmup", "20", "--draws", "20"]
-    args += ["--grid-skill", "4", "--grid-failures", "6"]
-    result = CliRunner().invoke(main, args)
-    assert result.exit_code == 0, result.output
+    tiny_fit(root, chains=1, draws=20, grid=(4, 6))
     return root, root / "fit"
 
 
