@@ -45,6 +45,7 @@ from scipy import special
 
 from ..tables import validate_human, validate_runs
 from .cohort import simulate_players
+from .synthetic import agent_runs
 
 __all__ = [
     "DRAW_RANGES",
@@ -267,11 +268,6 @@ def simulate_difficulty(settings: WorldSettings, seed: int) -> tuple[np.ndarray,
     return difficulty, spike
 
 
-def _beta(rng: np.random.Generator, mean: np.ndarray, concentration: float) -> np.ndarray:
-    mean = np.clip(mean, 1e-3, 1 - 1e-3)
-    return rng.beta(mean * concentration, (1 - mean) * concentration)
-
-
 def _agents(settings: WorldSettings) -> dict[str, tuple[float, int, float]]:
     """``agent -> (threshold, runs, budget factor)``."""
     ppo = settings.difficulty_start + settings.ppo_reach * settings.difficulty_trend
@@ -299,30 +295,7 @@ def simulate_runs(settings: WorldSettings, level_info: pd.DataFrame, seed: int) 
         limit = level_info["human_move_limit"].to_numpy()[level]
         budget = np.round(budget_factor * limit).astype(np.int64)
         goals = level_info["goals_required"].to_numpy()[level]
-        left_share = _beta(rng, 0.45 * special.expit(strength - 0.5), 8.0)
-        moves_left = np.floor(left_share * budget).astype(np.int64)
-        moves_used = np.where(passed, np.maximum(budget - moves_left, 1), budget)
-        cleared_share = _beta(rng, 0.95 * special.expit(strength + 0.8), 6.0)
-        # A failed run stays strictly below the goal units: that is what saturates best-run
-        # goal features at 1 once a few runs pass.
-        goals_cleared = np.where(
-            passed, goals, np.minimum(np.floor(cleared_share * goals), goals - 1)
-        ).astype(np.int64)
-        tables.append(
-            pd.DataFrame(
-                {
-                    "level": level + 1,
-                    "agent": name,
-                    "run": np.tile(np.arange(n_runs), n_levels),
-                    "seed": rng.integers(0, 2**31 - 1, level.size),
-                    "passed": passed,
-                    "moves_used": moves_used,
-                    "move_budget": budget,
-                    "goals_required": goals,
-                    "goals_cleared": goals_cleared,
-                }
-            )
-        )
+        tables.append(agent_runs(rng, name, level, strength, passed, budget, goals, n_runs))
     return validate_runs(pd.concat(tables, ignore_index=True), source="simulated world runs")
 
 

@@ -118,29 +118,50 @@ def simulate_runs(
             1, np.round(spec.budget_factor * info["human_move_limit"].to_numpy()[level])
         ).astype(np.int64)
         goals = info["goals_required"].to_numpy()[level]
-        left_share = _beta(rng, 0.45 * special.expit(strength - 0.5), 8.0)
-        moves_left = np.floor(left_share * budget).astype(np.int64)
-        moves_used = np.where(passed, np.maximum(budget - moves_left, 1), budget)
-        cleared_share = _beta(rng, 0.95 * special.expit(strength + 0.8), 6.0)
-        goals_cleared = np.where(
-            passed, goals, np.minimum(np.floor(cleared_share * goals), goals - 1)
-        ).astype(np.int64)
-        tables.append(
-            pd.DataFrame(
-                {
-                    "level": level + 1,
-                    "agent": name,
-                    "run": np.tile(np.arange(spec.runs), n_levels),
-                    "seed": rng.integers(0, 2**31 - 1, level.size),
-                    "passed": passed,
-                    "moves_used": moves_used,
-                    "move_budget": budget,
-                    "goals_required": goals,
-                    "goals_cleared": goals_cleared,
-                }
-            )
-        )
+        tables.append(agent_runs(rng, name, level, strength, passed, budget, goals, spec.runs))
     return validate_runs(pd.concat(tables, ignore_index=True), source="simulated runs")
+
+
+def agent_runs(
+    rng: np.random.Generator,
+    name: str,
+    level: np.ndarray,
+    strength: np.ndarray,
+    passed: np.ndarray,
+    budget: np.ndarray,
+    goals: np.ndarray,
+    n_runs: int,
+) -> pd.DataFrame:
+    """One agent's Runs rows: ``n_runs`` runs of each level, row ``i`` a run of level index
+    ``level[i]`` with pass indicator ``passed[i]``, move budget and goal units.
+
+    A run's share of moves left, when it passes, is Beta with mean
+    ``0.45 expit(strength - 0.5)`` (concentration 8), and the share of goal units a failed run
+    clears is Beta with mean ``0.95 expit(strength + 0.8)`` (concentration 6), so stronger
+    play passes with more moves left and fails closer to the goals.
+    """
+    left_share = _beta(rng, 0.45 * special.expit(strength - 0.5), 8.0)
+    moves_left = np.floor(left_share * budget).astype(np.int64)
+    moves_used = np.where(passed, np.maximum(budget - moves_left, 1), budget)
+    cleared_share = _beta(rng, 0.95 * special.expit(strength + 0.8), 6.0)
+    # A failed run stays strictly below the goal units: that is what saturates best-run
+    # goal features at 1 once a few runs pass.
+    goals_cleared = np.where(
+        passed, goals, np.minimum(np.floor(cleared_share * goals), goals - 1)
+    ).astype(np.int64)
+    return pd.DataFrame(
+        {
+            "level": level + 1,
+            "agent": name,
+            "run": np.tile(np.arange(n_runs), level.size // n_runs),
+            "seed": rng.integers(0, 2**31 - 1, level.size),
+            "passed": passed,
+            "moves_used": moves_used,
+            "move_budget": budget,
+            "goals_required": goals,
+            "goals_cleared": goals_cleared,
+        }
+    )
 
 
 def simulate_human(
