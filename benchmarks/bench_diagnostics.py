@@ -21,20 +21,11 @@ import numpy as np
 
 from sbi_churn.inference import arviz_compat as azc
 from sbi_churn.inference.diagnostics import diagnose
+from sbi_churn.population.bayes_model import GLOBAL_SITES
 
 N_CHAINS, N_DRAWS, N_LEVELS, N_OBS, N_FEATURES = 4, 1000, 168, 134, 3
-SCALARS = (
-    "difficulty_intercept",
-    "difficulty_sd",
-    "skill_sd",
-    "learning_rate",
-    "persistence_median",
-    "persistence_sd",
-    "boredom_mean",
-    "boredom_concentration",
-    "pass_precision",
-    "churn_precision",
-)
+# The model's scalar globals (difficulty_coef, one per feature, is drawn apart below).
+SCALARS = tuple(name for name in GLOBAL_SITES if name != "difficulty_coef")
 
 
 def posterior():

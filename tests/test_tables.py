@@ -84,23 +84,21 @@ def _assert_names(error: TableError, *, row: int | None, column: str) -> None:
 @SETTINGS
 @given(runs_tables(), st.sampled_from(["csv", "parquet"]))
 def test_valid_runs_round_trip_exactly(tmp_path_factory, runs, fmt):
-    runs = validate_runs(runs)
-    path = tmp_path_factory.mktemp("rt") / f"runs.{fmt}"
-    write_table(runs, path)
-    kind, back = read_table(path)
-    assert kind == "runs"
-    pd.testing.assert_frame_equal(back, runs, check_exact=True)
+    _assert_round_trip(validate_runs(runs), "runs", tmp_path_factory.mktemp("rt") / f"r.{fmt}")
 
 
 @SETTINGS
 @given(human_tables(), st.sampled_from(["csv", "parquet"]))
 def test_valid_human_round_trip_exactly(tmp_path_factory, human, fmt):
-    human = validate_human(human)
-    path = tmp_path_factory.mktemp("rt") / f"human.{fmt}"
-    write_table(human, path)
-    kind, back = read_table(path)
-    assert kind == "human"
-    pd.testing.assert_frame_equal(back, human, check_exact=True)
+    _assert_round_trip(validate_human(human), "human", tmp_path_factory.mktemp("rt") / f"h.{fmt}")
+
+
+def _assert_round_trip(table: pd.DataFrame, kind: str, path) -> None:
+    """Written to ``path`` and read back, ``table`` is recognised as ``kind`` and unchanged."""
+    write_table(table, path)
+    read_kind, back = read_table(path)
+    assert read_kind == kind
+    pd.testing.assert_frame_equal(back, table, check_exact=True)
 
 
 # One corruption of one field of one row; each names the row and the column.
