@@ -35,6 +35,15 @@ def cli_error(args: list[str]) -> str:
     return lines[0]
 
 
+def table_error(read, path) -> str:
+    """``read(path)`` raises a :class:`TableError`; its message, checked to be one line."""
+    with pytest.raises(TableError) as info:
+        read(path)
+    message = str(info.value)
+    assert "\n" not in message
+    return message
+
+
 def test_a_missing_file_is_named_with_the_file_types_expected(tmp_path):
     line = cli_error(["validate", str(tmp_path / "my_runs.csv")])
     assert "my_runs.csv: no such file" in line and ".csv or .parquet" in line
@@ -48,10 +57,8 @@ def test_an_unknown_file_type_says_which_types_are_read(tmp_path):
 
 
 def test_the_wrong_table_for_a_reader_lists_the_columns_it_needs():
-    with pytest.raises(TableError) as info:
-        read_runs(DATA / "human.csv")
-    message = str(info.value)
-    assert "\n" not in message and "human.csv" in message
+    message = table_error(read_runs, DATA / "human.csv")
+    assert "human.csv" in message
     assert "this looks like a human table, not a runs table" in message
     assert "expected a runs table with columns level, agent, run" in message
 
@@ -68,18 +75,13 @@ def test_a_bad_value_is_named_by_file_row_level_and_column(tmp_path):
     human = pd.read_csv(DATA / "human.csv")
     human.loc[2, "pass_rate"] = 1.2
     human.to_csv(tmp_path / "human.csv", index=False)
-    with pytest.raises(TableError) as info:
-        read_human(tmp_path / "human.csv")
-    message = str(info.value)
-    assert "\n" not in message
+    message = table_error(read_human, tmp_path / "human.csv")
     assert "row 3 (level 3), column 'pass_rate'" in message and "[0, 1]" in message
 
 
 def test_a_runs_table_given_as_features_says_to_compute_features_first():
-    with pytest.raises(TableError) as info:
-        read_features(DATA / "runs.csv")
-    message = str(info.value)
-    assert "\n" not in message and "runs.csv" in message
+    message = table_error(read_features, DATA / "runs.csv")
+    assert "runs.csv" in message
     assert "looks like a runs table" in message and "sbi-churn features" in message
 
 

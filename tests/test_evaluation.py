@@ -195,6 +195,11 @@ def test_plots_write_png_files(study, tmp_path):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def _evaluate_args(folder) -> list[str]:
+    """``sbi-churn evaluate`` of the runs.csv and human.csv in ``folder``."""
+    return ["evaluate", "--runs", str(folder / "runs.csv"), "--human", str(folder / "human.csv")]
+
+
 def test_cli_features_and_evaluate_write_tables_plots_and_reports(study, tmp_path):
     from click.testing import CliRunner
 
@@ -214,13 +219,7 @@ def test_cli_features_and_evaluate_write_tables_plots_and_reports(study, tmp_pat
     assert "features_ppo_F3P.csv" in (out / "features.md").read_text()
 
     out = tmp_path / "evaluation"
-    args = [
-        "evaluate",
-        "--runs",
-        str(tmp_path / "runs.csv"),
-        "--human",
-        str(tmp_path / "human.csv"),
-    ]
+    args = _evaluate_args(tmp_path)
     args += ["--out", str(out), "--set", "F3", "--predictor", "baseline", "--split", "both"]
     result = runner.invoke(main, args)
     assert result.exit_code == 0, result.output
@@ -239,13 +238,7 @@ def test_cli_evaluate_names_a_human_level_without_runs(study, tmp_path):
     s, _ = study
     write_table(s.runs[s.runs["level"] != 5], tmp_path / "runs.csv")
     write_table(s.human, tmp_path / "human.csv")
-    args = [
-        "evaluate",
-        "--runs",
-        str(tmp_path / "runs.csv"),
-        "--human",
-        str(tmp_path / "human.csv"),
-    ]
+    args = _evaluate_args(tmp_path)
     result = CliRunner().invoke(main, [*args, "--out", str(tmp_path / "o")])
     assert result.exit_code == 1
     assert "no runs of level 5, which has telemetry" in result.output

@@ -173,31 +173,35 @@ def test_a_posterior_changed_after_the_fit_is_refused(fit_copy, tmp_path):
 # --- tables that disagree with the posterior ------------------------------------------------
 
 
-def test_predict_names_features_with_other_levels(fit_copy, tmp_path):
+@pytest.mark.parametrize(
+    ("name", "change", "expected"),
+    [
+        (
+            "features.csv",
+            lambda t: t.iloc[:-1],
+            [f"has {N_LEVELS - 1} levels but the posterior", f"has {N_LEVELS}"],
+        ),
+        (
+            "features.csv",
+            lambda t: t.rename(columns={t.columns[1]: "renamed"}),
+            ["its feature columns", "'renamed'", "feature_names"],
+        ),
+        (
+            "human.csv",
+            lambda t: t.iloc[:-1],
+            [f"has telemetry of levels 1-{N_TELEMETRY - 1}", f"fitted on levels 1-{N_TELEMETRY}"],
+        ),
+    ],
+    ids=["features_of_other_levels", "features_of_other_columns", "human_of_other_levels"],
+)
+def test_predict_names_a_stored_table_that_disagrees_with_the_posterior(
+    fit_copy, tmp_path, name, change, expected
+):
     root, fit = fit_copy
-    table = pd.read_csv(fit / "features.csv")
-    table.iloc[:-1].to_csv(fit / "features.csv", index=False)
+    change(pd.read_csv(fit / name)).to_csv(fit / name, index=False)
     line = predict_error(root, fit, tmp_path)
-    assert f"{fit / 'features.csv'}: has {N_LEVELS - 1} levels but the posterior" in line
-    assert f"has {N_LEVELS}" in line
-
-
-def test_predict_names_features_with_other_columns(fit_copy, tmp_path):
-    root, fit = fit_copy
-    table = pd.read_csv(fit / "features.csv")
-    table.rename(columns={table.columns[1]: "renamed"}).to_csv(fit / "features.csv", index=False)
-    line = predict_error(root, fit, tmp_path)
-    assert f"{fit / 'features.csv'}: its feature columns" in line and "'renamed'" in line
-    assert "feature_names" in line
-
-
-def test_predict_names_human_telemetry_of_other_levels(fit_copy, tmp_path):
-    root, fit = fit_copy
-    table = pd.read_csv(fit / "human.csv")
-    table.iloc[:-1].to_csv(fit / "human.csv", index=False)
-    line = predict_error(root, fit, tmp_path)
-    assert f"{fit / 'human.csv'}: has telemetry of levels 1-{N_TELEMETRY - 1}" in line
-    assert f"fitted on levels 1-{N_TELEMETRY}" in line
+    assert f"{fit / name}: {expected[0]}" in line
+    assert all(text in line for text in expected[1:])
 
 
 def test_the_python_api_raises_the_same_one_line_error(fit_copy):
