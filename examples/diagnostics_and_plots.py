@@ -15,14 +15,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from _settings import predictor, sampler_arguments
+from _settings import fit_simulated_study, sampler_arguments
 
-from sbi_churn.features import compute_features
 from sbi_churn.inference.diagnostics import diagnose
 from sbi_churn.inference.model_store import predictor_to_arviz
 from sbi_churn.plots.diagnostics import plot_ppc_levels, plot_retention, plot_trace_rank
 from sbi_churn.population.bayes_model import POPULATION_SITES
-from sbi_churn.worlds.synthetic import AgentSpec, simulate_study
 
 
 def main() -> None:
@@ -33,14 +31,7 @@ def main() -> None:
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
 
-    study = simulate_study(
-        args.levels,
-        agents={"ppo": AgentSpec(skill=0.5, runs=args.runs, budget_factor=4.0)},
-        n_players=5000,
-        seed=args.seed,
-    )
-    features = compute_features(study.runs, "ppo", "F3")
-    model = predictor(args).fit(features, study.human)
+    features, model = fit_simulated_study(args)
     posterior = predictor_to_arviz(model)
 
     report = diagnose(posterior, var_names=list(POPULATION_SITES))

@@ -12,13 +12,11 @@ table on ArviZ 0.x (``InferenceData``) and 1.x (``DataTree``).
 
 from __future__ import annotations
 
-from _settings import predictor, sampler_arguments
+from _settings import fit_simulated_study, sampler_arguments
 
-from sbi_churn.features import compute_features
 from sbi_churn.inference import arviz_compat as azc
 from sbi_churn.inference.model_store import predictor_to_arviz
 from sbi_churn.population.bayes_model import GLOBAL_SITES
-from sbi_churn.worlds.synthetic import AgentSpec, simulate_study
 
 
 def main() -> None:
@@ -27,14 +25,7 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=100, help="PPO runs per level")
     args = parser.parse_args()
 
-    study = simulate_study(
-        args.levels,
-        agents={"ppo": AgentSpec(skill=0.5, runs=args.runs, budget_factor=4.0)},
-        n_players=5000,
-        seed=args.seed,
-    )
-    features = compute_features(study.runs, "ppo", "F3")
-    model = predictor(args).fit(features, study.human)
+    features, model = fit_simulated_study(args)
 
     posterior = predictor_to_arviz(model)
     table = azc.summary(posterior, var_names=list(GLOBAL_SITES), prob=0.9)

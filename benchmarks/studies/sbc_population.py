@@ -121,24 +121,15 @@ class Replicator:
             max_tree_depth=8,
             init_strategy=init_to_median(num_samples=15),
         )
-        self.mcmc = MCMC(
-            kernel,
-            num_warmup=args.warmup,
-            num_samples=args.samples,
-            num_chains=1,
-            progress_bar=True,  # the loop that compiles once; bars off (TQDM_DISABLE)
-            jit_model_args=True,
-        )
+        # One chain; progress_bar=True is the loop that compiles once (bars off: TQDM_DISABLE).
+        one_chain = partial(MCMC, kernel, num_chains=1, progress_bar=True, jit_model_args=True)
+        self.mcmc = one_chain(num_warmup=args.warmup, num_samples=args.samples)
         self.prior = Predictive(self.model, num_samples=1)
         # The pilot's own compiled sampler; kappa_0 is a traced model argument of both, so
         # neither compiles again for a new replication.
-        self.pilot = MCMC(
-            kernel,
+        self.pilot = one_chain(
             num_warmup=BayesianPopulationPredictor.PILOT_WARMUP,
             num_samples=BayesianPopulationPredictor.PILOT_DRAWS,
-            num_chains=1,
-            progress_bar=True,  # the loop that compiles once; bars off (TQDM_DISABLE)
-            jit_model_args=True,
         )
 
     def scale_precision(self, seed: int, data: tuple) -> float:
