@@ -101,66 +101,36 @@ def _assert_round_trip(table: pd.DataFrame, kind: str, path) -> None:
     pd.testing.assert_frame_equal(back, table, check_exact=True)
 
 
-# One corruption of one field of one row; each names the row and the column.
+# One corruption of one field of one row; each names the row and the column:
+# (column, bad value or a function of the table giving it, dtype the column is cast to first).
 RUNS_CORRUPTIONS = {
-    "nan": (
-        "moves_used",
-        lambda t, i: t.astype({"moves_used": float}).assign(
-            moves_used=lambda d: d["moves_used"].where(d.index != i, np.nan)
-        ),
-    ),
-    "text_in_int": (
-        "run",
-        lambda t, i: t.astype({"run": object}).assign(
-            run=lambda d: d["run"].where(d.index != i, "three")
-        ),
-    ),
-    "fraction_in_int": (
-        "goals_cleared",
-        lambda t, i: t.astype({"goals_cleared": float}).assign(
-            goals_cleared=lambda d: d["goals_cleared"].where(d.index != i, 0.5)
-        ),
-    ),
-    "not_a_bool": (
-        "passed",
-        lambda t, i: t.astype({"passed": object}).assign(
-            passed=lambda d: d["passed"].where(d.index != i, "maybe")
-        ),
-    ),
-    "moves_over_budget": (
-        "moves_used",
-        lambda t, i: t.assign(
-            moves_used=lambda d: d["moves_used"].where(d.index != i, d["move_budget"] + 1)
-        ),
-    ),
-    "goals_over_required": (
-        "goals_cleared",
-        lambda t, i: t.assign(
-            goals_cleared=lambda d: d["goals_cleared"].where(d.index != i, d["goals_required"] + 1)
-        ),
-    ),
-    "negative_moves": (
-        "moves_used",
-        lambda t, i: t.assign(moves_used=lambda d: d["moves_used"].where(d.index != i, -1)),
-    ),
-    "level_zero": (
-        "level",
-        lambda t, i: t.assign(level=lambda d: d["level"].where(d.index != i, 0)),
-    ),
-    "empty_agent": (
-        "agent",
-        lambda t, i: t.assign(agent=lambda d: d["agent"].where(d.index != i, " ")),
-    ),
+    "nan": ("moves_used", np.nan, float),
+    "text_in_int": ("run", "three", object),
+    "fraction_in_int": ("goals_cleared", 0.5, float),
+    "not_a_bool": ("passed", "maybe", object),
+    "moves_over_budget": ("moves_used", lambda t: t["move_budget"] + 1, None),
+    "goals_over_required": ("goals_cleared", lambda t: t["goals_required"] + 1, None),
+    "negative_moves": ("moves_used", -1, None),
+    "level_zero": ("level", 0, None),
+    "empty_agent": ("agent", " ", None),
 }
+
+
+def _corrupt(table: pd.DataFrame, i: int, column: str, value, dtype) -> pd.DataFrame:
+    """``table`` with row ``i`` of ``column`` set to ``value`` (after casting to ``dtype``)."""
+    if dtype is not None:
+        table = table.astype({column: dtype})
+    bad = value(table) if callable(value) else value
+    return table.assign(**{column: table[column].where(table.index != i, bad)})
 
 
 @SETTINGS
 @given(runs_tables(), st.sampled_from(sorted(RUNS_CORRUPTIONS)), st.data())
 def test_each_runs_corruption_is_one_clear_error(runs, name, data):
     i = data.draw(st.integers(0, len(runs) - 1))
-    column, corrupt = RUNS_CORRUPTIONS[name]
+    column, value, dtype = RUNS_CORRUPTIONS[name]
     with pytest.raises(TableError) as info:
-        validate_runs(corrupt(runs, i), source="runs.csv")
+        validate_runs(_corrupt(runs, i, column, value, dtype), source="runs.csv")
     _assert_names(info.value, row=i + 1, column=column)
     assert info.value.source == "runs.csv"
 

@@ -280,12 +280,7 @@ def _to_int(raw: object) -> int | None:
         return int(raw)
     if isinstance(raw, (float, np.floating)):
         return int(raw) if float(raw).is_integer() else None
-    if isinstance(raw, str):
-        try:
-            return int(raw.strip())
-        except ValueError:
-            return None
-    return None
+    return _parsed(raw, int)
 
 
 def _to_float(raw: object) -> float | None:
@@ -293,9 +288,14 @@ def _to_float(raw: object) -> float | None:
         return None
     if isinstance(raw, (int, float, np.integer, np.floating)):
         return float(raw)
+    return _parsed(raw, float)
+
+
+def _parsed(raw: object, convert):
+    """``convert(raw)`` of a text cell (surrounding blanks ignored), else ``None``."""
     if isinstance(raw, str):
         try:
-            return float(raw.strip())
+            return convert(raw.strip())
         except ValueError:
             return None
     return None
