@@ -28,7 +28,7 @@ __all__ = ["run_table2"]
 
 def run_table2(
     out: str | Path,
-    checkpoint: str,
+    checkpoint: str | None,
     human: pd.DataFrame | None = None,
     levels: list[int] | None = None,
     mcts_runs: int = 20,
@@ -53,6 +53,19 @@ def run_table2(
     ``ppo_move_multiplier`` is PPO's move budget over the human limit (default the paper's 4;
     1 compares it with the MCTS rows, which play at the human limit).
     """
+    # Every row's player first: a method that needs the missing checkpoint, or an unknown
+    # one, is refused before minutes of play of the rows before it.
+    specs = [
+        AgentSpec(
+            method,
+            checkpoint=checkpoint if AGENTS[method].needs_checkpoint else None,
+            planning_fidelity=planning_fidelity,
+            levels_folder=levels_folder,
+            mcts={"iterations": iterations} if iterations else {},
+            move_budget_multiplier=ppo_move_multiplier if method == "ppo" else None,
+        )
+        for method in methods
+    ]
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     common = dict(workers=workers, backend=backend, address=address, progress=progress)
@@ -72,17 +85,9 @@ def run_table2(
             rates = greedy.groupby("level")["passed"].mean().rename("pass_rate").reset_index()
             levels = hardest_levels(rates)
     tables = []
-    for method in methods:
-        spec = AgentSpec(
-            method,
-            checkpoint=checkpoint if AGENTS[method].needs_checkpoint else None,
-            planning_fidelity=planning_fidelity,
-            levels_folder=levels_folder,
-            mcts={"iterations": iterations} if iterations else {},
-            move_budget_multiplier=ppo_move_multiplier if method == "ppo" else None,
-        )
-        runs = ppo_runs if method == "ppo" else mcts_runs
-        tables.append(playtest(spec, levels, runs, out / f"runs_{method}.csv", **common))
+    for spec in specs:
+        runs = ppo_runs if spec.name == "ppo" else mcts_runs
+        tables.append(playtest(spec, levels, runs, out / f"runs_{spec.name}.csv", **common))
     runs = pd.concat(tables, ignore_index=True)
     write_table(runs, out / HARDEST_FILE)
     summary = summarise(runs)

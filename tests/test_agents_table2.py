@@ -68,3 +68,11 @@ def test_ppo_row_can_play_at_the_human_move_limit(tmp_path):
     )
     assert list(summary["budget_multiplier"]) == [1.0]
     assert "DRL (PPO): 2 runs per level, game fidelity full, move budget 1 x the human" in text
+
+
+def test_a_method_without_its_checkpoint_is_refused_before_any_row_is_played(tmp_path):
+    from sbi_churn.agents.players import AgentError
+
+    with pytest.raises(AgentError, match="'mcts-drl' needs a PPO checkpoint"):
+        run_table2(tmp_path, None, levels=[1], methods=("mcts-vanilla", "mcts-drl"))
+    assert not list(tmp_path.iterdir())  # the Vanilla row was not played first

@@ -12,6 +12,8 @@ from collections.abc import Sequence
 
 import click
 
+from ._options import PROBABILITY
+
 __all__ = ["features_from", "interval_option", "posterior_option"]
 
 
@@ -30,7 +32,7 @@ def interval_option(help: str = "Probability of the predictive intervals."):
     """``--interval P``: the central interval's probability, default 0.9."""
     return click.option(
         "--interval",
-        type=click.FloatRange(0, 1, min_open=True, max_open=True),
+        type=PROBABILITY,
         default=0.9,
         show_default=True,
         help=help,

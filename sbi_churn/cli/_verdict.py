@@ -1,10 +1,21 @@
-"""The diagnostics verdict that ``fit`` and ``forecast`` end with."""
+"""The diagnostics of a stored fit (``fit``, ``forecast``, ``predict``) and the verdict that
+``fit`` and ``forecast`` end with."""
 
 from __future__ import annotations
 
 from typing import Any
 
 import click
+
+
+def model_diagnostics(posterior: Any) -> Any:
+    """The :class:`~sbi_churn.inference.diagnostics.DiagnosticsReport` of the population
+    model's parameters in ``posterior``, without PSIS-LOO (invalid by design for a model with a
+    difficulty residual per level)."""
+    from ..inference.diagnostics import diagnose
+    from ..reports.posterior import model_parameters
+
+    return diagnose(posterior, var_names=model_parameters(posterior), loo=False)
 
 
 def echo_verdict(report: Any) -> str:

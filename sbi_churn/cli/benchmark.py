@@ -16,7 +16,11 @@ from pathlib import Path
 import click
 
 from ..virtual_humans import BUNDLED_DIR as DEFAULT_DIR
+from ._options import FOLDER, count_option, fidelity_option, seed_option, workers_option
 from ._progress import quiet
+
+#: The default seed of the skill-curve plays and of the cohort (the committed benchmark's).
+BENCHMARK_SEED = 20211018
 
 
 def _out_option(help_text: str):
@@ -24,7 +28,7 @@ def _out_option(help_text: str):
     return click.option(
         "--out",
         "out_dir",
-        type=click.Path(file_okay=False),
+        type=FOLDER,
         default=str(DEFAULT_DIR),
         show_default=True,
         help=help_text,
@@ -46,26 +50,13 @@ def benchmark() -> None:
     show_default=True,
     help="Play the first N levels of the committed ladder.",
 )
-@click.option(
-    "--episodes",
-    type=click.IntRange(min=1),
-    default=24,
-    show_default=True,
-    help="Episodes per (level, skill): the Monte-Carlo budget.",
+@count_option("--episodes", default=24, help="Episodes per (level, skill): the Monte-Carlo budget.")
+@count_option(
+    "--skills", "n_skills", default=9, help="Points of the skill grid on [-3, 3].", least=2
 )
-@click.option(
-    "--skills",
-    "n_skills",
-    type=click.IntRange(min=2),
-    default=9,
-    show_default=True,
-    help="Points of the skill grid on [-3, 3].",
-)
-@click.option(
-    "--fidelity", type=click.Choice(["full", "planning"]), default="full", show_default=True
-)
-@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True)
-@click.option("--seed", type=int, default=20211018, show_default=True)
+@fidelity_option()
+@workers_option()
+@seed_option(BENCHMARK_SEED)
 def curves(
     out_dir: str,
     n_levels: int,
@@ -106,13 +97,8 @@ def curves(
 
 @benchmark.command()
 @_out_option("Benchmark folder holding skill_curves.csv.")
-@click.option(
-    "--players",
-    type=click.IntRange(min=1),
-    default=None,
-    help="Cohort size (default: the config's, 95 266).",
-)
-@click.option("--seed", type=int, default=20211018, show_default=True)
+@count_option("--players", default=None, help="Cohort size (default: the config's, 95 266).")
+@seed_option(BENCHMARK_SEED)
 def cohort(out_dir: str, players: int | None, seed: int) -> None:
     """Send the cohort through the ladder; write human.csv and cohort_attempts.csv."""
     import dataclasses

@@ -8,13 +8,14 @@ import click
 
 from ..reports.posterior import model_parameters
 from ..tables.errors import SbiChurnError
+from ._options import FILE
 
 
 @click.command()
 @click.argument("posterior", type=click.Path(dir_okay=True))
 @click.option(
     "--out",
-    type=click.Path(dir_okay=False),
+    type=FILE,
     default=None,
     help="Write the Markdown report here instead of printing it.",
 )

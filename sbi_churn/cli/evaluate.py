@@ -7,6 +7,20 @@ from pathlib import Path
 import click
 
 from ..tables.errors import SbiChurnError
+from ._options import (
+    FILE,
+    FOLDER,
+    agents_option,
+    bayesian_options,
+    extended_options,
+    feature_sets_option,
+    folds_option,
+    format_option,
+    human_option,
+    last_fit_level_option,
+    out_option,
+    seed_option,
+)
 
 PREDICTOR_NAMES = ["baseline", "extended", "bayesian"]
 
@@ -50,24 +64,11 @@ def make_predictors(
 
 
 @click.command()
-@click.option("--runs", "runs_path", type=click.Path(dir_okay=False), required=True)
-@click.option("--human", "human_path", type=click.Path(dir_okay=False), required=True)
-@click.option(
-    "--out", type=click.Path(file_okay=False), required=True, help="Folder for the outputs."
-)
-@click.option(
-    "--agent",
-    "agents",
-    multiple=True,
-    help="Agent (repeatable; default: ppo and mcts-drl-myopic where present, else all).",
-)
-@click.option(
-    "--set",
-    "feature_sets",
-    multiple=True,
-    type=click.Choice(["F16", "F20", "F3", "F3P"]),
-    help="Feature set (repeatable; default: F16, F3, F3P).",
-)
+@click.option("--runs", "runs_path", type=FILE, required=True)
+@human_option(required=True)
+@out_option("Folder for the outputs.")
+@agents_option("Agent (repeatable; default: ppo and mcts-drl-myopic where present, else all).")
+@feature_sets_option()
 @click.option(
     "--predictor",
     "predictor_names",
@@ -82,40 +83,19 @@ def make_predictors(
     show_default=True,
     help="5-fold CV over levels, the future-levels split, or both.",
 )
-@click.option("--folds", type=click.IntRange(min=2), default=5, show_default=True)
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the CV folds.")
-@click.option(
-    "--last-fit-level",
-    type=click.IntRange(min=1),
-    default=None,
-    help="Future split: last level fitted (default round(134/168 * L)).",
-)
+@folds_option()
+@seed_option(help="Seed of the CV folds.")
+@last_fit_level_option("Future split: last level fitted (default round(134/168 * L)).")
 @click.option(
     "--cache",
     "cache_dir",
-    type=click.Path(file_okay=False),
+    type=FOLDER,
     default=None,
     help="Folder of finished folds, reused on reruns (default OUT/cache).",
 )
-@click.option("--extended-seeds", type=click.IntRange(min=1), default=5, show_default=True)
-@click.option("--extended-players", type=click.IntRange(min=10), default=3000, show_default=True)
-@click.option("--extended-evaluations", type=click.IntRange(min=1), default=300, show_default=True)
-@click.option(
-    "--bayesian-chains",
-    type=click.IntRange(min=1),
-    default=4,
-    show_default=True,
-    help="NUTS chains of each Bayesian fit (with --predictor bayesian).",
-)
-@click.option("--bayesian-warmup", type=click.IntRange(min=1), default=1000, show_default=True)
-@click.option("--bayesian-draws", type=click.IntRange(min=1), default=1000, show_default=True)
-@click.option(
-    "--bayesian-target-accept",
-    type=click.FloatRange(0, 1, min_open=True, max_open=True),
-    default=0.85,
-    show_default=True,
-)
-@click.option("--format", "fmt", type=click.Choice(["csv", "parquet"]), default="csv")
+@extended_options()
+@bayesian_options()
+@format_option()
 def evaluate(
     runs_path,
     human_path,
@@ -131,10 +111,7 @@ def evaluate(
     extended_seeds,
     extended_players,
     extended_evaluations,
-    bayesian_chains,
-    bayesian_warmup,
-    bayesian_draws,
-    bayesian_target_accept,
+    bayesian,
     fmt,
 ) -> None:
     """Score (agent x feature set x predictor) configurations as in the paper's Section 6.
@@ -151,7 +128,6 @@ def evaluate(
         plot_mse_boxplots,
         plot_pass_churn_scatter,
     )
-    from ..predictors.settings import SamplerSettings
     from ..studies.evaluation import evaluate as run_grid
     from ..tables.io import read_human, read_runs, write_table
     from ._progress import quiet
@@ -168,12 +144,7 @@ def evaluate(
         extended_players=extended_players,
         extended_evaluations=extended_evaluations,
         seed=seed,
-        bayesian=SamplerSettings(
-            chains=bayesian_chains,
-            warmup=bayesian_warmup,
-            draws=bayesian_draws,
-            target_accept=bayesian_target_accept,
-        ),
+        bayesian=bayesian,
     )
     features = compute_feature_tables(runs, agents, feature_sets, human=human)
     folder = Path(out)

@@ -6,55 +6,40 @@ from pathlib import Path
 
 import click
 
-FEATURE_SET_NAMES = ["F16", "F20", "F3", "F3P"]
+from ._options import (
+    FILE,
+    agents_option,
+    feature_sets_option,
+    format_option,
+    human_option,
+    n_levels_option,
+    out_option,
+)
+
+
+def _best_runs_option(flag: str, default: float, feature: str):
+    """``flag``: the fraction of best runs over which F3P takes its ``feature`` mean."""
+    return click.option(
+        flag,
+        type=click.FloatRange(0, 1, min_open=True),
+        default=default,
+        show_default=True,
+        help=f"F3P: fraction of best runs for the {feature} mean.",
+    )
 
 
 @click.command()
-@click.argument(
-    "runs_paths", metavar="RUNS...", nargs=-1, required=True, type=click.Path(dir_okay=False)
+@click.argument("runs_paths", metavar="RUNS...", nargs=-1, required=True, type=FILE)
+@out_option("Folder for the outputs.")
+@agents_option("Agent (repeatable; default: all in the runs).")
+@feature_sets_option()
+@human_option(
+    "Human table: checks every level with telemetry has runs, and adds the Figure 2 "
+    "best-run correlation table and plot."
 )
-@click.option(
-    "--out", type=click.Path(file_okay=False), required=True, help="Folder for the outputs."
-)
-@click.option(
-    "--agent", "agents", multiple=True, help="Agent (repeatable; default: all in the runs)."
-)
-@click.option(
-    "--set",
-    "feature_sets",
-    multiple=True,
-    type=click.Choice(FEATURE_SET_NAMES),
-    help="Feature set (repeatable; default: F16, F3, F3P).",
-)
-@click.option(
-    "--human",
-    "human_path",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="Human table: checks every level with telemetry has runs, and adds the Figure 2 "
-    "best-run correlation table and plot.",
-)
-@click.option(
-    "--levels",
-    "n_levels",
-    type=click.IntRange(min=1),
-    default=None,
-    help="Length of the level sequence (default: the highest level with runs).",
-)
-@click.option(
-    "--moves-left-best",
-    type=click.FloatRange(0, 1, min_open=True),
-    default=0.15,
-    show_default=True,
-    help="F3P: fraction of best runs for the moves-left mean.",
-)
-@click.option(
-    "--goals-best",
-    type=click.FloatRange(0, 1, min_open=True),
-    default=0.05,
-    show_default=True,
-    help="F3P: fraction of best runs for the cleared-goals mean.",
-)
+@n_levels_option("Length of the level sequence (default: the highest level with runs).")
+@_best_runs_option("--moves-left-best", 0.15, "moves-left")
+@_best_runs_option("--goals-best", 0.05, "cleared-goals")
 @click.option(
     "--best-run-agent",
     default="auto",
@@ -68,7 +53,7 @@ FEATURE_SET_NAMES = ["F16", "F20", "F3", "F3P"]
     show_default=True,
     help="Agent of the Figure 2 correlation (with --human).",
 )
-@click.option("--format", "fmt", type=click.Choice(["csv", "parquet"]), default="csv")
+@format_option()
 def features(
     runs_paths: tuple[str, ...],
     out: str,

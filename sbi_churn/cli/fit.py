@@ -10,16 +10,26 @@ import click
 from ..reports.posterior import (
     REPORT_FILES,
     design_notes,
-    model_parameters,
     residual_coordinates,
     write_diagnostics,
     write_plots,
     write_predictions,
     write_report,
 )
-from ._options import grid_options, sampler_options
+from ._inputs import features_from, interval_option
+from ._options import (
+    agent_option,
+    feature_set_option,
+    features_option,
+    grid_options,
+    human_option,
+    out_option,
+    position_trend_option,
+    runs_tables_option,
+    sampler_options,
+)
 from ._progress import progress_bar
-from ._verdict import echo_verdict
+from ._verdict import echo_verdict, model_diagnostics
 
 if TYPE_CHECKING:
     from ..population.typegrid import TypeGrid
@@ -31,51 +41,24 @@ FIT_OUTPUTS = REPORT_FILES
 
 
 @click.command()
-@click.option(
-    "--features",
-    "features_path",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="Features table of the whole level sequence (CSV or Parquet).",
-)
-@click.option(
-    "--runs",
-    "runs_paths",
-    multiple=True,
-    type=click.Path(dir_okay=False),
-    help="Instead of --features: Runs table(s) of the AI plays of every level, features "
+@features_option("Features table of the whole level sequence (CSV or Parquet).")
+@runs_tables_option(
+    "Instead of --features: Runs table(s) of the AI plays of every level, features "
     "computed from them as `forecast` does (with --agent and --feature-set; stored in OUT's "
-    "features.csv).",
+    "features.csv)."
 )
-@click.option("--agent", default=None, help="With --runs: whose runs give the features.")
-@click.option(
-    "--feature-set",
-    type=click.Choice(["F16", "F20", "F3", "F3P"]),
-    default=None,
-    help="With --runs: the feature set (MCTS agents take F3P's best-run features from ppo runs).",
+@agent_option("With --runs: whose runs give the features.")
+@feature_set_option(
+    help="With --runs: the feature set (MCTS agents take F3P's best-run features from ppo runs)."
 )
-@click.option(
-    "--human",
-    "human_path",
-    type=click.Path(dir_okay=False),
-    required=True,
-    help="Human table of the levels with telemetry.",
-)
-@click.option("--out", type=click.Path(file_okay=False), required=True, help="Output folder.")
+@human_option("Human table of the levels with telemetry.", required=True)
+@out_option()
 @sampler_options(warmup=1000, draws=1000)
-@click.option(
-    "--interval",
-    type=click.FloatRange(0, 1, min_open=True, max_open=True),
-    default=0.9,
-    show_default=True,
-    help="Probability of the predictive intervals.",
-)
-@click.option(
-    "--position-trend/--no-position-trend",
-    default=False,
-    show_default=True,
-    help="Also give the difficulty a linear trend in the level's position (see "
+@interval_option()
+@position_trend_option(
+    "Also give the difficulty a linear trend in the level's position (see "
     "BayesianPopulationPredictor); sbi-churn forecast uses it by default.",
+    default=False,
 )
 @grid_options()
 def fit(
@@ -97,7 +80,6 @@ def fit(
     retention.csv with intervals, diagnostics.md, plots (PNG) and report.md linking them.
     Warns in plain words when a diagnostic is off.
     """
-    from ..inference.diagnostics import diagnose
     from ..inference.model_store import (
         MODEL_FILES,
         predictor_to_arviz,
@@ -106,7 +88,6 @@ def fit(
     from ..predictors.bayesian import BayesianPopulationPredictor
     from ..tables.io import read_human
     from ..tables.output_folder import atomic_folder
-    from ._inputs import features_from
 
     out_dir = Path(out)
     # The whole output folder is written as one: every file goes into a temporary sibling
@@ -136,7 +117,7 @@ def fit(
         steps.update()
         steps.set_postfix_str("predictions and diagnostics")
         tables = write_predictions(predictor, features, work, interval)
-        report = diagnose(posterior, var_names=model_parameters(posterior), loo=False)
+        report = model_diagnostics(posterior)
         write_diagnostics(report, work)
         steps.update()
         steps.set_postfix_str("plots")

@@ -8,9 +8,22 @@ from pathlib import Path
 import click
 
 from ..virtual_humans import BUNDLED_DIR as BUNDLED
-from ._options import grid_options, review_options, sampler_options
+from ._inputs import interval_option
+from ._options import (
+    agent_option,
+    compare_option,
+    feature_set_option,
+    grid_options,
+    human_option,
+    last_fit_level_option,
+    out_option,
+    position_trend_option,
+    review_options,
+    runs_tables_option,
+    sampler_options,
+)
 from ._progress import progress_bar
-from ._verdict import echo_verdict
+from ._verdict import echo_verdict, model_diagnostics
 
 #: What forecast writes besides the stored model and the report writers' files
 #: (``REPORT_FILES``): an old copy of one of these that a new forecast did not write (a point
@@ -25,70 +38,30 @@ FORECAST_OUTPUTS = (
 
 
 @click.command()
-@click.option(
-    "--runs",
-    "runs_paths",
-    multiple=True,
-    type=click.Path(dir_okay=False),
-    help="Runs table(s) (CSV/Parquet). Default: the bundled benchmark's runs_*.",
-)
-@click.option(
-    "--human",
-    "human_path",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="Human table. Default: the bundled benchmark's human.csv.",
-)
-@click.option(
-    "--agent",
+@runs_tables_option("Runs table(s) (CSV/Parquet). Default: the bundled benchmark's runs_*.")
+@human_option("Human table. Default: the bundled benchmark's human.csv.")
+@agent_option(
+    "Whose runs give the features (MCTS agents take F3P's best-run features from the ppo runs).",
     default="mcts-drl-myopic",
-    show_default=True,
-    help="Whose runs give the features (MCTS agents take F3P's best-run features "
-    "from the ppo runs).",
 )
-@click.option(
-    "--feature-set",
-    type=click.Choice(["F16", "F20", "F3", "F3P"]),
-    default="F3P",
-    show_default=True,
+@feature_set_option(default="F3P")
+@last_fit_level_option(
+    "Fit on telemetry up to this level; forecast and check the later ones.", default=134
 )
-@click.option(
-    "--last-fit-level",
-    type=click.IntRange(min=1),
-    default=134,
-    show_default=True,
-    help="Fit on telemetry up to this level; forecast and check the later ones.",
-)
-@click.option(
-    "--interval",
-    type=click.FloatRange(0, 1, min_open=True, max_open=True),
-    default=0.9,
-    show_default=True,
-    help="Credible-interval probability.",
-)
+@interval_option("Credible-interval probability.")
 @sampler_options(warmup=250, draws=250)
 @grid_options()
-@click.option(
-    "--position-trend/--no-position-trend",
-    default=True,
-    show_default=True,
-    help="Give the difficulty a linear trend in the level's position, so new levels continue "
+@position_trend_option(
+    "Give the difficulty a linear trend in the level's position, so new levels continue "
     "the drift of the ones before them (see BayesianPopulationPredictor).",
+    default=True,
 )
-@click.option(
-    "--compare",
+@compare_option(
+    "The paper's predictors to fit on the same split, comma-separated ('none': none).",
     default="baseline,extended",
-    show_default=True,
-    help="The paper's predictors to fit on the same split, comma-separated ('none': none).",
 )
 @review_options()
-@click.option(
-    "--out",
-    type=click.Path(file_okay=False),
-    default="forecast-output",
-    show_default=True,
-    help="Output folder.",
-)
+@out_option(default="forecast-output")
 def forecast(
     runs_paths,
     human_path,
@@ -115,7 +88,6 @@ def forecast(
     import pandas as pd
 
     from ..features import compute_features
-    from ..inference.diagnostics import diagnose
     from ..inference.model_store import (
         MODEL_FILES,
         predictor_to_arviz,
@@ -127,7 +99,6 @@ def forecast(
     from ..reports.posterior import (
         REPORT_FILES,
         design_notes,
-        model_parameters,
         residual_coordinates,
         write_diagnostics,
         write_plots,
@@ -183,7 +154,7 @@ def forecast(
         steps.set_postfix_str("diagnostics")
         posterior = predictor_to_arviz(result.bayesian)
         write_model_files(result.bayesian, work, arviz_obj=posterior)
-        report = diagnose(posterior, var_names=model_parameters(posterior), loo=False)
+        report = model_diagnostics(posterior)
         write_diagnostics(report, work)
         steps.update()
         steps.set_postfix_str("tables and plots")

@@ -5,11 +5,15 @@ from __future__ import annotations
 import click
 
 from ._options import (
+    FILE,
     backend_options,
     checkpoint_option,
+    count_option,
     fidelity_option,
     iterations_option,
     levels_folder_option,
+    levels_option,
+    planning_fidelity_option,
 )
 from ._progress import quiet
 
@@ -26,17 +30,11 @@ AGENT_NAMES = [
 
 @click.command()
 @click.option("--agent", type=click.Choice(AGENT_NAMES), required=True, help="Which AI player.")
-@click.option("--levels", default="1-168", show_default=True, help="Levels, e.g. 1-168 or 3,7-9.")
-@click.option(
-    "--runs",
-    type=click.IntRange(min=1),
-    default=20,
-    show_default=True,
-    help="Runs per level (the paper: 1000 PPO, 20 MCTS).",
-)
+@levels_option("Levels, e.g. 1-168 or 3,7-9.", default="1-168")
+@count_option("--runs", default=20, help="Runs per level (the paper: 1000 PPO, 20 MCTS).")
 @click.option(
     "--out",
-    type=click.Path(dir_okay=False),
+    type=FILE,
     required=True,
     help="Runs table to write (.csv or .parquet); finished chunks go to OUT.parts/.",
 )
@@ -44,9 +42,8 @@ AGENT_NAMES = [
     required=False, help="PPO checkpoint folder (for ppo and the DRL MCTS variants)."
 )
 @backend_options()
-@click.option(
+@count_option(
     "--chunk-size",
-    type=click.IntRange(min=1),
     default=None,
     help="Runs per task and per saved part (default 5 for MCTS, 50 otherwise).",
 )
@@ -58,9 +55,7 @@ AGENT_NAMES = [
 )
 @levels_folder_option()
 @fidelity_option(help="Physics fidelity of the played game.")
-@fidelity_option(
-    "--planning-fidelity", default="planning", help="Physics fidelity of the MCTS simulator."
-)
+@planning_fidelity_option()
 @iterations_option()
 def playtest(
     agent,

@@ -8,42 +8,40 @@ import click
 
 from ..reports.posterior import design_notes, write_predictions, write_report
 from ._inputs import interval_option, posterior_option
-from ._options import review_options
+from ._options import (
+    FILE,
+    agent_option,
+    compare_option,
+    feature_set_option,
+    features_option,
+    out_option,
+    review_options,
+)
 
 
 @click.command()
 @posterior_option()
-@click.option(
-    "--features",
-    "features_path",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="Features table of the sequence to predict: the fitted one with levels appended, "
-    "inserted, removed or changed.",
+@features_option(
+    "Features table of the sequence to predict: the fitted one with levels appended, "
+    "inserted, removed or changed."
 )
 @click.option(
     "--runs",
     "runs_path",
-    type=click.Path(dir_okay=False),
+    type=FILE,
     default=None,
     help="Instead of --features: a Runs table of the AI plays of every level of the sequence.",
 )
-@click.option("--agent", default=None, help="With --runs: whose runs (e.g. ppo).")
-@click.option(
-    "--set",
-    "feature_set",
-    type=click.Choice(["F16", "F20", "F3", "F3P"]),
-    default=None,
-    help="With --runs: the feature set the model was fitted with.",
+@agent_option("With --runs: whose runs (e.g. ppo).")
+@feature_set_option(
+    "--set", "feature_set", help="With --runs: the feature set the model was fitted with."
 )
-@click.option("--out", type=click.Path(file_okay=False), required=True, help="Output folder.")
+@out_option()
 @interval_option()
-@click.option(
-    "--compare",
-    default="baseline",
-    show_default=True,
-    help="The paper's predictors to fit on the stored fit's tables, whose point predictions "
+@compare_option(
+    "The paper's predictors to fit on the stored fit's tables, whose point predictions "
     "flag levels beside the posterior's, comma-separated (baseline, extended; 'none': none).",
+    default="baseline",
 )
 @review_options()
 def predict(
@@ -153,9 +151,8 @@ def _review_inputs(predictor, features, posterior_dir: Path, others: dict) -> di
 def _write_html(predictor, posterior_dir, out_dir, tables, review, inputs, interval):
     """report.html, with the stored posterior's diagnostics."""
     from ..inference import arviz_compat as azc
-    from ..inference.diagnostics import diagnose
     from ..reports.html import write_html_report
-    from ..reports.posterior import model_parameters
+    from ._verdict import model_diagnostics
 
     posterior = azc.load(Path(posterior_dir) / "posterior.nc")
     write_html_report(
@@ -169,7 +166,7 @@ def _write_html(predictor, posterior_dir, out_dir, tables, review, inputs, inter
         predictions=tables["predictions"],
         retention=tables["retention"],
         review=review,
-        diagnostics=diagnose(posterior, var_names=model_parameters(posterior), loo=False),
+        diagnostics=model_diagnostics(posterior),
         point_predictions=inputs["point_predictions"],
         observed=inputs["telemetry"],
         observed_retention=inputs["observed_retention"],

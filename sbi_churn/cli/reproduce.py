@@ -9,7 +9,15 @@ from pathlib import Path
 
 import click
 
-from ._options import grid_options, sampler_options
+from ._options import (
+    FILE,
+    FOLDER,
+    extended_options,
+    folds_option,
+    grid_options,
+    out_option,
+    sampler_options,
+)
 from .benchmark import DEFAULT_DIR
 
 
@@ -17,20 +25,17 @@ from .benchmark import DEFAULT_DIR
 @click.option(
     "--benchmark",
     "folder",
-    type=click.Path(file_okay=False),
+    type=FOLDER,
     default=str(DEFAULT_DIR),
     show_default=True,
     help="Folder with human.csv, runs_ppo.parquet, runs_mcts-drl-myopic.parquet and, for "
     "Table 2, runs_mcts-hardest.parquet.",
 )
-@click.option(
-    "--out",
-    type=click.Path(file_okay=False),
+@out_option(
+    "Output folder; finished fits are cached in OUT/cache and reused on reruns.",
     default="reproduction-output",
-    show_default=True,
-    help="Output folder; finished fits are cached in OUT/cache and reused on reruns.",
 )
-@click.option("--folds", type=click.IntRange(min=2), default=5, show_default=True)
+@folds_option()
 @sampler_options(warmup=500, draws=500)
 @click.option(
     "--skip-bayesian", is_flag=True, help="Only the paper's 12 configurations, no NUTS fits."
@@ -50,12 +55,10 @@ from .benchmark import DEFAULT_DIR
     "(each costs --folds NUTS fits).",
 )
 @grid_options()
-@click.option("--extended-seeds", type=click.IntRange(min=1), default=5, show_default=True)
-@click.option("--extended-players", type=click.IntRange(min=10), default=3000, show_default=True)
-@click.option("--extended-evaluations", type=click.IntRange(min=1), default=300, show_default=True)
+@extended_options()
 @click.option(
     "--docs-page",
-    type=click.Path(dir_okay=False),
+    type=FILE,
     default=None,
     help="Also fill this Markdown page's reproduce:begin/end section (e.g. docs/results.md) "
     "and copy the figures beside it.",

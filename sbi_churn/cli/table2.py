@@ -4,33 +4,33 @@ from __future__ import annotations
 
 import click
 
+from ._extras import require_agents
 from ._options import (
+    FILE,
     backend_options,
     checkpoint_option,
-    fidelity_option,
+    count_option,
     iterations_option,
     levels_folder_option,
+    levels_option,
+    out_option,
+    planning_fidelity_option,
 )
 from ._progress import quiet
 
 
 @click.command()
-@checkpoint_option(required=True, help="PPO checkpoint folder (PPO and the DRL MCTS variants).")
-@click.option(
-    "--out",
-    type=click.Path(file_okay=False),
-    required=True,
-    help="Folder for the Runs tables, table2.csv and table2.md.",
-)
+@checkpoint_option(required=False, help="PPO checkpoint folder (PPO and the DRL MCTS variants).")
+@out_option("Folder for the Runs tables, table2.csv and table2.md.")
 @click.option(
     "--human",
-    type=click.Path(dir_okay=False),
+    type=FILE,
     default=None,
     help="Human table: the hardest levels are those with the lowest pass rate.",
 )
-@click.option("--levels", default=None, help="Use these levels instead, e.g. 116,120,130.")
-@click.option("--mcts-runs", type=click.IntRange(min=1), default=20, show_default=True)
-@click.option("--ppo-runs", type=click.IntRange(min=1), default=100, show_default=True)
+@levels_option("Use these levels instead, e.g. 116,120,130.")
+@count_option("--mcts-runs", default=20)
+@count_option("--ppo-runs", default=100)
 @click.option(
     "--ppo-move-multiplier",
     type=click.FloatRange(min=1.0),
@@ -38,17 +38,13 @@ from ._progress import quiet
     help="PPO's move budget over the human limit (default the paper's 4); 1 plays it at the "
     "human limit like the MCTS rows.",
 )
-@click.option(
+@count_option(
     "--greedy-runs",
-    type=click.IntRange(min=1),
     default=10,
-    show_default=True,
     help="Goal-greedy runs per level to rank levels when no Human table is given.",
 )
 @iterations_option()
-@fidelity_option(
-    "--planning-fidelity", default="planning", help="Physics fidelity of the MCTS simulator."
-)
+@planning_fidelity_option()
 @backend_options()
 @levels_folder_option()
 @click.option(
@@ -75,11 +71,7 @@ def table2(
     methods,
 ) -> None:
     """Play the paper's Table 2 experiment and write it as Markdown and CSV (resumable)."""
-    from ..tables.errors import require
-
-    # torch first: the agents extra brings the game too, so one install fixes both.
-    require("torch", "agents", "The Table 2 experiment")
-    require("pymunk", "game", "The Table 2 experiment")
+    require_agents("The Table 2 experiment")
     from sbi_churn.agents.runner import parse_levels
     from sbi_churn.agents.table2 import run_table2
     from sbi_churn.tables.io import read_human

@@ -4,29 +4,24 @@ from __future__ import annotations
 
 import click
 
-from ._options import fidelity_option, levels_folder_option
+from ._extras import require_agents
+from ._options import (
+    count_option,
+    fidelity_option,
+    levels_folder_option,
+    levels_option,
+    out_option,
+    seed_option,
+)
 from ._progress import quiet
 
 
 @click.command("train-ppo")
-@click.option(
-    "--out",
-    type=click.Path(file_okay=False),
-    required=True,
-    help="Checkpoint folder (model.pt, config.json, curve.csv, curve.png).",
+@out_option("Checkpoint folder (model.pt, config.json, curve.csv, curve.png).")
+@levels_option(
+    "Levels sampled per episode; one level trains the paper's per-level policy.", default="1-168"
 )
-@click.option(
-    "--levels",
-    default="1-168",
-    show_default=True,
-    help="Levels sampled per episode; one level trains the paper's per-level policy.",
-)
-@click.option(
-    "--steps",
-    type=click.IntRange(min=1),
-    default=None,
-    help="Total env steps (default: PPOConfig.total_steps).",
-)
+@count_option("--steps", default=None, help="Total env steps (default: PPOConfig.total_steps).")
 @click.option(
     "--obs-mode",
     type=click.Choice(["compact", "rgb"]),
@@ -34,16 +29,10 @@ from ._progress import quiet
     show_default=True,
     help="Observation: the compact grid or the paper's 84x84 RGB.",
 )
-@click.option(
-    "--workers",
-    type=click.IntRange(min=0),
-    default=0,
-    show_default=True,
-    help="Env subprocesses (0: in this process).",
-)
-@click.option("--buffer-size", type=click.IntRange(min=1), default=None)
-@click.option("--horizon", type=click.IntRange(min=1), default=None)
-@click.option("--minibatch-size", type=click.IntRange(min=1), default=None)
+@count_option("--workers", default=0, help="Env subprocesses (0: in this process).", least=0)
+@count_option("--buffer-size", default=None)
+@count_option("--horizon", default=None)
+@count_option("--minibatch-size", default=None)
 @click.option(
     "--learning-rate",
     type=click.FloatRange(min=0, min_open=True),
@@ -69,10 +58,8 @@ from ._progress import quiet
 )
 @levels_folder_option()
 @fidelity_option(help="Physics fidelity of the training game.")
-@click.option("--seed", type=int, default=0, show_default=True)
-@click.option(
-    "--threads", type=click.IntRange(min=1), default=1, show_default=True, help="Torch threads."
-)
+@seed_option()
+@count_option("--threads", default=1, help="Torch threads.")
 @click.option("--fresh", is_flag=True, help="Start over instead of resuming from --out.")
 def train(
     out,
@@ -93,11 +80,7 @@ def train(
     fresh,
 ) -> None:
     """Train one PPO policy across LEVELS (paper hyperparameters), resuming from OUT."""
-    from ..tables.errors import require
-
-    # torch first: the agents extra brings the game too, so one install fixes both.
-    require("torch", "agents", "Training PPO")
-    require("pymunk", "game", "Training PPO")
+    require_agents("Training PPO")
     from sbi_churn.agents.ppo import PPOConfig, train_ppo
     from sbi_churn.agents.runner import parse_levels
     from sbi_churn.agents.vec_env import EnvSpec

@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from ..tables.io import read_table
+from ._options import n_levels_option
 
 
 @click.command()
@@ -15,13 +16,7 @@ from ..tables.io import read_table
     default=None,
     help="Table kind; detected from the columns when omitted.",
 )
-@click.option(
-    "--levels",
-    "n_levels",
-    type=click.IntRange(min=1),
-    default=None,
-    help="Length of the level sequence; levels beyond it are errors.",
-)
+@n_levels_option("Length of the level sequence; levels beyond it are errors.")
 def validate(path: str, kind: str | None, n_levels: int | None) -> None:
     """Check a Runs, Human or Features table (CSV or Parquet) against its contract.
 

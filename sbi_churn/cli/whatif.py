@@ -15,6 +15,7 @@ from pathlib import Path
 import click
 
 from ._inputs import interval_option, posterior_option
+from ._options import features_option, out_option
 
 #: Rows printed (the CSV holds the whole sequence).
 SHOWN = 25
@@ -22,13 +23,7 @@ SHOWN = 25
 
 @click.command()
 @posterior_option()
-@click.option(
-    "--features",
-    "features_path",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="Features table of the base sequence. Default: the one the model was fitted on.",
-)
+@features_option("Features table of the base sequence. Default: the one the model was fitted on.")
 @click.option(
     "--move",
     "moves",
@@ -55,13 +50,7 @@ SHOWN = 25
     help="Give LEVEL the features of level FROM (or of the one-row table at path FROM).",
 )
 @interval_option("Probability of the intervals.")
-@click.option(
-    "--out",
-    type=click.Path(file_okay=False),
-    default="whatif-output",
-    show_default=True,
-    help="Output folder: whatif.csv and whatif.png.",
-)
+@out_option("Output folder: whatif.csv and whatif.png.", default="whatif-output")
 def whatif(posterior_dir, features_path, moves, removes, inserts, changes, interval, out) -> None:
     """Edit the level sequence of a stored fit and print the predicted change downstream.
 
