@@ -44,23 +44,7 @@ reasons:
   ``u_l`` had to grow like ``sqrt(kappa_p)`` whenever ``kappa_p`` moved, a 134-dimensional ridge
   (in the forecast fit, the log pass precision had correlation 0.94 with ``sum u_l^2``).
 
-Measured on 168 levels simulated from the model (1 chain, 500 warm-up + 500 draws, mass dense
-over the globals): bulk ESS of ``difficulty_intercept``, ``skill_sd``, ``persistence_median``,
-``learning_rate`` and ``pass_precision`` went from 22, 26, 42, 54, 12 (``delta_l`` sampled
-centred, 6 divergences) to 107, 100, 176, 159, 16 (none), at the same ~50 leapfrog steps per draw,
-with ``kappa_p`` in ``s_l``. Holding it at ``kappa_0`` then took the forecast fit on the bundled
-benchmark (``sbi-churn forecast``, 4 chains x (250 + 250)) from bulk ESS 33 to 153 for
-``pass_precision`` (R-hat 1.10 to 1.04), 120 to 234 for ``difficulty_sd``, and from the lowest
-tail ESS 67 to 170, at the same ~33 leapfrog steps per draw (``skill_sd`` went from 177 to 105).
-Where the pass precision is far from ``kappa_0`` the residuals' posterior widths are off by
-``sqrt(kappa_p / kappa_0)`` and NUTS diverges more: in simulation-based calibration (30 levels,
-1 chain x (300 + 300), ``benchmarks/studies/sbc_population.py``) the fits with the most divergences
-had true ``kappa_p`` of 2344, 1723 and 305 (53, 35 and 15 divergences). The predictor's
-``scale_precision="pilot"`` sets ``kappa_0`` from the data, to the posterior median of a short
-pilot run (1 chain x (100 + 50) at ``kappa_0 = 100``). On those 3 fits, the next 2 worst and 3
-others, it took the divergences from 114 to 5 and the median smallest bulk ESS from 16 to 33,
-at about twice the CPU time (the pilot compiles and samples too); the pilot's ``kappa_0``
-ranged over 12-1010 (``benchmarks/results/sbc_pilot_worst/``).
+The measurements behind these coordinates are in ``docs/concepts/predictors.md``.
 
 *Pilot-centred residuals* (``residual_centre``, the predictor's ``residual_centre="pilot"``)
 undo that funnel too. Under the same Gaussian approximation, with the *sampled* ``kappa_p``,
@@ -77,15 +61,8 @@ written ``r_l = w_l rhat_l + t_l v_l`` (site ``difficulty_centred``), so
 
 again the same model (the Jacobian is ``t_l``). Now a well-measured residual's centre stays
 where its data put it and its width follows ``kappa_p^(-1/2)`` as ``kappa_p`` moves, so ``v_l``
-is about Normal(0, 1) a posteriori wherever ``kappa_p`` is. Measured at the benchmark's target
-configuration (168 levels simulated from the model, 4 chains x (1000 + 1000),
-``benchmarks/bench_bayes_fit.py``), together with ``target_accept=0.95``, against the default
-coordinates at ``target_accept=0.85``, the smallest bulk ESS of a global went from 87 to 479
-on data seed 2026 (pass precision about 240; divergences 8 to 2, R-hat 1.05 to 1.01), from
-331 to 779 on seed 7 and from 124 to 321 on seed 23 (divergences 19 to 3, R-hat 1.027 to
-1.019) and from 255 to 599 on seed 11 (R-hat 1.022 to 1.004), at 1.15-1.4 times the CPU time
-(``benchmarks/results/bench_bayes_fit_168.txt``). On the bundled forecast, whose pass
-precision is near ``kappa_0``, it was no clear gain, so it is an option, not the default.
+is about Normal(0, 1) a posteriori wherever ``kappa_p`` is (measured against the default in
+``docs/concepts/predictors.md``; an option, not the default).
 
     pass_precision  kappa_p ~ LogNormal(log 100, 1.5)
     churn_precision kappa_c ~ LogNormal(log 300, 1.5)
@@ -128,6 +105,10 @@ Why these priors:
 * ``pass_precision`` / ``churn_precision``: the population model is an approximation, so its
   misfit is learned; the prior medians (misfit sd about 0.05 on a pass rate of 0.5 and 0.008 on
   a churn rate of 0.02) with 1.5 log-units of spread let the data decide.
+
+Why one module of some 440 lines: most of it is this docstring, the model's math and the
+reasons for its priors kept beside the one model function that implements them, its
+observation distributions and its simulator.
 """
 
 from __future__ import annotations

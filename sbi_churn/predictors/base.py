@@ -34,7 +34,13 @@ from ..tables import validate_features, validate_human
 from ..tables.errors import NotFittedError, SbiChurnError, TableError
 from .design import ReleasedDesign
 
-__all__ = ["PREDICTION_COLUMNS", "RatePredictor", "check_fit_inputs", "check_predict_inputs"]
+__all__ = [
+    "PREDICTION_COLUMNS",
+    "RatePredictor",
+    "beta_scorable_telemetry",
+    "check_fit_inputs",
+    "check_predict_inputs",
+]
 
 #: The columns of ``predict`` every predictor shares, in order (the band ones where it has
 #: intervals); predictor-specific columns follow them, ``extrapolated`` comes last.
@@ -190,3 +196,47 @@ class RatePredictor(BaseEstimator):
 
     def _predict_draws(self, features: pd.DataFrame) -> dict[str, np.ndarray]:  # pragma: no cover
         raise NotImplementedError
+
+
+def beta_scorable_telemetry(human: pd.DataFrame) -> pd.DataFrame:
+    """The Human columns a Beta / Beta-binomial likelihood scores, checked: rates of exactly 0
+    or 1 need ``players`` (then churn is a count), and players are given for every level or
+    none."""
+    columns = ["pass_rate", "churn_rate"]
+    has_players = "players" in human and human["players"].notna().all()
+    if "players" in human and not has_players:
+        level = int(human.index[human["players"].isna()][0])
+        raise TableError(
+            "players is missing for some levels",
+            source="human",
+            level=level,
+            column="players",
+            expected="a player count for every level, or no players column",
+        )
+    if has_players:
+        columns.append("players")
+        bad = human["players"] < 1
+        if bad.any():
+            raise TableError(
+                f"players is {human.loc[bad, 'players'].iloc[0]}",
+                source="human",
+                level=int(human.index[bad][0]),
+                column="players",
+                expected="at least one player per level with telemetry",
+            )
+    for column in ("pass_rate",) if has_players else ("pass_rate", "churn_rate"):
+        edge = (human[column] <= 0) | (human[column] >= 1)
+        if edge.any():
+            level = int(human.index[edge][0])
+            raise TableError(
+                f"{column} is exactly {human.loc[level, column]:g}, which a Beta likelihood "
+                "cannot score",
+                source="human",
+                level=level,
+                column=column,
+                expected="rates strictly inside (0, 1); give a players column to use a "
+                "Beta-binomial churn likelihood",
+            )
+    if len(human) < 2:
+        raise SbiChurnError("the Bayesian model needs telemetry for at least two levels")
+    return human[columns].astype(float)

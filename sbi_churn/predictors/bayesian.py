@@ -35,21 +35,32 @@ the difficulty that features do not explain. Levels of the fitted sequence witho
 sampled in the fit with the rest; their posterior is their prior, updated only by what the
 survivors at later levels say. Intervals are posterior predictive intervals of the *observed*
 rates (likelihood noise included); the mean-field rates are the ``*_latent`` columns.
+
+Why one module of some 420 lines: a third of it is the class docstring, which documents every
+constructor parameter; the sampler itself is :mod:`~sbi_churn.predictors.nuts`, the
+predictive draws :mod:`~sbi_churn.predictors.bayes_predictive`.
 """
 
 from __future__ import annotations
 
-import os
-import warnings
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from ..population.typegrid import DEFAULT_GRID, TypeGrid
-from ..tables.errors import SbiChurnError, SbiChurnWarning, TableError
-from .base import RatePredictor
+from ..tables.errors import SbiChurnError
+from .base import RatePredictor, beta_scorable_telemetry, check_fit_inputs
 from .bayes_predictive import PredictiveMixin
+from .design import ReleasedDesign
+from .nuts import (
+    StuckChainWarning,
+    choose_chain_method,
+    nuts_sampler,
+    reclaim_compiled_code,
+    rerun_stuck_chains,
+    run_chains,
+)
 from .settings import SamplerSettings, check_residual_centre, check_scale_precision
 
 __all__ = [
@@ -60,69 +71,6 @@ __all__ = [
     "choose_chain_method",
     "reclaim_compiled_code",
 ]
-
-
-# Sampler statistics kept per draw; energy gives the E-BFMI.
-_EXTRA_FIELDS = ("diverging", "num_steps", "energy")
-
-
-class StuckChainWarning(SbiChurnWarning):
-    """A NUTS chain did not move after warm-up and was rerun."""
-
-
-def reclaim_compiled_code(fraction: float = 0.5) -> bool:
-    """Clear JAX's compilation caches when this process's memory maps near Linux's limit.
-
-    Every fit compiles its sampler, and the compiled code stays mapped: numpyro 0.22 runs a
-    sampler without a progress bar through ``fori_collect``, which hands ``jax.jit`` a fresh
-    wrapper of the fit's closures as a *static* argument, so JAX's caches keep every fit's
-    programs alive (about 1 200 memory maps per one-chain fit here, 2 600 with four chains).
-    At ``vm.max_map_count`` (65 530 by default) LLVM can no longer map code and the process
-    dies with "LLVM compilation error: Cannot allocate memory", so a process fitting a few
-    dozen models (cross-validation, the SBC benchmark) would stop half-way. Above
-    ``fraction`` of the limit this calls :func:`jax.clear_caches` (other jitted code in the
-    process compiles again on its next call) and returns True. Elsewhere than Linux, or below
-    the mark, it does nothing and returns False.
-    """
-    try:
-        with open("/proc/sys/vm/max_map_count", "rb") as f:
-            limit = int(f.read())
-        with open("/proc/self/maps", "rb") as f:
-            used = sum(1 for _ in f)
-    except (OSError, ValueError):
-        return False
-    if used < fraction * limit:
-        return False
-    import jax
-
-    jax.clear_caches()
-    return True
-
-
-def choose_chain_method(num_chains: int, requested: str = "auto") -> str:
-    """How to run ``num_chains`` NUTS chains here.
-
-    ``"parallel"`` (one XLA host device per chain, both cores busy) needs
-    ``--xla_force_host_platform_device_count`` before JAX starts its backend; if the backend
-    is not up yet we set it, otherwise we fall back to ``"vectorized"`` (all chains in one
-    batched computation on one device), which beats ``"sequential"`` on a small machine.
-    """
-    if requested != "auto":
-        return requested
-    if num_chains == 1:
-        return "sequential"
-    import jax
-    from jax._src import xla_bridge
-
-    if not xla_bridge.backends_are_initialized():
-        flags = os.environ.get("XLA_FLAGS", "")
-        if "xla_force_host_platform_device_count" not in flags:
-            os.environ["XLA_FLAGS"] = (
-                f"{flags} --xla_force_host_platform_device_count={num_chains}".strip()
-            )
-    if jax.local_device_count() >= num_chains:
-        return "parallel"
-    return "vectorized"
 
 
 class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
@@ -299,7 +247,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         self.coefficient_names_ = list(self.design_.kept_names_)
         if self.position_trend:
             self.coefficient_names_.append("level position")
-        self.observed_ = _check_rates(human)
+        self.observed_ = beta_scorable_telemetry(human)
         self.observed_levels_ = self.observed_.index.to_numpy()
         kappa_0 = check_scale_precision(
             SCALE_PRECISION if self.scale_precision is None else self.scale_precision
@@ -347,13 +295,17 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         self.mcmc_ = self._sampler(
             self.num_warmup, self.num_samples, self.num_chains, self.chain_method_
         )
-        self.mcmc_.run(
-            jax.random.PRNGKey(self.seed), extra_fields=_EXTRA_FIELDS, **self.model_kwargs_
-        )
-        self.draws_ = _to_host(self.mcmc_.get_samples(group_by_chain=True))
-        self.sample_stats_ = _to_host(self.mcmc_.get_extra_fields(group_by_chain=True))
+        key = jax.random.PRNGKey(self.seed)
+        self.draws_, self.sample_stats_ = run_chains(self.mcmc_, key, self.model_kwargs_)
         self.rerun_chains_, self.stuck_chains_ = [], []
-        self._rerun_stuck_chains()
+        if self.num_samples > 1:  # one draw a chain cannot tell a stuck chain
+            self.rerun_chains_, self.stuck_chains_ = rerun_stuck_chains(
+                self.draws_,
+                self.sample_stats_,
+                lambda: self._sampler(self.num_warmup, self.num_samples, 1, "sequential"),
+                key,
+                self.model_kwargs_,
+            )
 
     def _finish(self) -> None:
         """The fitted state derived from the draws: ``samples_`` and every level's latent rates."""
@@ -362,69 +314,19 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
 
     def _sampler(self, warmup: int, draws: int, chains: int, chain_method: str) -> Any:
         """An unrun ``numpyro.infer.MCMC`` of NUTS on the population model."""
-        from numpyro.infer import MCMC, NUTS, init_to_median
-
         from ..population.bayes_model import population_model
 
-        kernel = NUTS(
+        return nuts_sampler(
             population_model,
-            dense_mass=_mass_structure(self.dense_mass),
-            target_accept_prob=self.target_accept,
-            max_tree_depth=self.max_tree_depth,
-            # Prior medians (eps = 0) start every chain in the bulk; NumPyro's default,
-            # uniform on (-2, 2) unconstrained, starts precisions at e^-2 and wastes warm-up.
-            init_strategy=init_to_median(num_samples=15),
-        )
-        return MCMC(
-            kernel,
-            num_warmup=warmup,
-            num_samples=draws,
-            num_chains=chains,
+            warmup=warmup,
+            draws=draws,
+            chains=chains,
             chain_method=chain_method,
+            dense_mass=self.dense_mass,
+            target_accept=self.target_accept,
+            max_tree_depth=self.max_tree_depth,
             progress_bar=self.progress_bar,
         )
-
-    def _rerun_stuck_chains(self) -> None:
-        """Rerun, once each, the chains that did not move, from a new start.
-
-        A chain whose every kept draw is the same had its step size collapse in warm-up (its
-        start lay where the sampler could not move), so it is no sample. It is sampled again
-        as one chain with its own new key (so a new prior-median start), and its draws and
-        statistics replace the old ones. ``rerun_chains_`` lists the chains rerun,
-        ``stuck_chains_`` those still stuck after it (the diagnostics name them).
-        """
-        import jax
-
-        from ..population.bayes_model import GLOBAL_SITES
-        from .chains import stuck_chain_headline, stuck_chains
-
-        def stuck_now() -> list[int]:
-            return stuck_chains({k: self.draws_[k] for k in GLOBAL_SITES})
-
-        stuck = stuck_now() if self.num_samples > 1 else []
-        if not stuck:
-            return
-        n = self.num_chains
-        for chain in stuck:
-            rerun = self._sampler(self.num_warmup, self.num_samples, 1, "sequential")
-            key = jax.random.fold_in(jax.random.PRNGKey(self.seed), 1 + chain)
-            rerun.run(key, extra_fields=_EXTRA_FIELDS, **self.model_kwargs_)
-            draws = _to_host(rerun.get_samples(group_by_chain=True))
-            stats = _to_host(rerun.get_extra_fields(group_by_chain=True))
-            for store, new in ((self.draws_, draws), (self.sample_stats_, stats)):
-                for name, values in new.items():
-                    store[name][chain] = values[0]
-        self.rerun_chains_ = stuck
-        self.stuck_chains_ = stuck_now()
-        moved = [c for c in stuck if c not in self.stuck_chains_]
-        message = stuck_chain_headline(stuck, n)
-        outcome = (
-            "it was rerun once from a new start and moved"
-            if not self.stuck_chains_
-            else f"rerun once from a new start, chain(s) {self.stuck_chains_} still did not move"
-            + (f" (chain(s) {moved} did)" if moved else "")
-        )
-        warnings.warn(f"{message} (its warm-up failed); {outcome}", StuckChainWarning, stacklevel=5)
 
     def _complete_latent_rates(self, raw: np.ndarray) -> None:
         """Mean-field rates of every fitted level, where sampling stopped at the last observed.
@@ -461,12 +363,31 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
 
     def _standardise(self, raw: np.ndarray) -> np.ndarray:
         """Standardised covariates ``(L, F)`` of a sequence, ``(L, F + 1)`` with the position."""
-        x = self.design_.transform(raw)
-        if not self.position_trend:
-            return x
-        fitted = np.arange(1, len(self.features_fit_) + 1)
-        position = (np.arange(1, len(raw) + 1) - fitted.mean()) / max(float(fitted.std()), 1.0)
-        return np.column_stack([x, position])
+        return _covariates(self.design_, raw, len(self.features_fit_), self.position_trend)
+
+    def prior_predictive(
+        self,
+        features: pd.DataFrame,
+        human: pd.DataFrame,
+        *,
+        draws: int = 200,
+        seed: int = 0,
+        fixed: dict[str, Any] | None = None,
+    ) -> Any:
+        """The rates the model expects on this sequence *before* its telemetry: a
+        :class:`~sbi_churn.population.prior_check.PriorPredictiveCheck` of ``draws`` prior
+        predictive draws, on the covariates ``fit(features, human)`` would standardise (the
+        released levels of ``human`` fix the standardisation; their rates are not used), with
+        the parameters in ``fixed`` held at their values. The predictor is left as it was (no
+        fit)."""
+        from ..population.prior_check import prior_predictive_check
+
+        features, human = check_fit_inputs(features, human)
+        raw = features.to_numpy(dtype=float)
+        design = ReleasedDesign().fit(features, human.index)
+        x = _covariates(design, raw, len(raw), self.position_trend)
+        grid = TypeGrid(self.n_skill, self.max_failures)
+        return prior_predictive_check(x, draws=draws, grid=grid, seed=seed, fixed=fixed)
 
     def log_likelihood(self) -> dict[str, np.ndarray]:
         """Pointwise log-likelihood of the telemetry, ``(n_chains, n_draws, n_obs)`` per site.
@@ -516,61 +437,13 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         }
 
 
-def _mass_structure(dense_mass: bool | str) -> bool | list[tuple[str, ...]]:
-    """NumPyro's ``dense_mass`` for the predictor's setting (see the class docstring)."""
-    from ..population.bayes_model import GLOBAL_SITES
-
-    if dense_mass == "globals":
-        return [tuple(GLOBAL_SITES)]
-    if isinstance(dense_mass, bool):
-        return dense_mass
-    raise SbiChurnError(f"dense_mass must be True, False or 'globals'; got {dense_mass!r}")
-
-
-def _to_host(arrays: dict) -> dict[str, np.ndarray]:
-    """Device arrays to numpy in one transfer."""
-    import jax
-
-    return {k: np.array(v) for k, v in jax.device_get(dict(arrays)).items()}  # writable copies
-
-
-def _check_rates(human: pd.DataFrame) -> pd.DataFrame:
-    """Human rows the likelihood can score; rates of exactly 0 or 1 need ``players``."""
-    columns = ["pass_rate", "churn_rate"]
-    has_players = "players" in human and human["players"].notna().all()
-    if "players" in human and not has_players:
-        level = int(human.index[human["players"].isna()][0])
-        raise TableError(
-            "players is missing for some levels",
-            source="human",
-            level=level,
-            column="players",
-            expected="a player count for every level, or no players column",
-        )
-    if has_players:
-        columns.append("players")
-        bad = human["players"] < 1
-        if bad.any():
-            raise TableError(
-                f"players is {human.loc[bad, 'players'].iloc[0]}",
-                source="human",
-                level=int(human.index[bad][0]),
-                column="players",
-                expected="at least one player per level with telemetry",
-            )
-    for column in ("pass_rate",) if has_players else ("pass_rate", "churn_rate"):
-        edge = (human[column] <= 0) | (human[column] >= 1)
-        if edge.any():
-            level = int(human.index[edge][0])
-            raise TableError(
-                f"{column} is exactly {human.loc[level, column]:g}, which a Beta likelihood "
-                "cannot score",
-                source="human",
-                level=level,
-                column=column,
-                expected="rates strictly inside (0, 1); give a players column to use a "
-                "Beta-binomial churn likelihood",
-            )
-    if len(human) < 2:
-        raise SbiChurnError("the Bayesian model needs telemetry for at least two levels")
-    return human[columns].astype(float)
+def _covariates(design: Any, raw: np.ndarray, n_fitted: int, position_trend: bool) -> np.ndarray:
+    """``design``'s standardised features of ``raw`` ``(L, F)``, with the level's position
+    (centred and scaled over the ``n_fitted`` levels of the fitted sequence) as a last column
+    where ``position_trend``."""
+    x = design.transform(raw)
+    if not position_trend:
+        return x
+    fitted = np.arange(1, n_fitted + 1)
+    position = (np.arange(1, len(raw) + 1) - fitted.mean()) / max(float(fitted.std()), 1.0)
+    return np.column_stack([x, position])

@@ -1,0 +1,201 @@
+"""NUTS for the population model: the sampler, how its chains run here, stuck-chain reruns.
+
+:func:`nuts_sampler` builds NumPyro's ``MCMC`` of NUTS with the predictor's settings (mass
+matrix structure, target acceptance, tree depth, prior-median starts); :func:`run_chains` runs
+it and copies draws and statistics off the devices; :func:`rerun_stuck_chains` samples again,
+once, each chain that never moved. :func:`choose_chain_method` picks how the chains share
+this machine's cores and :func:`reclaim_compiled_code` keeps a process that fits many models
+below Linux's memory-map limit.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from ..tables.errors import SbiChurnError, SbiChurnWarning
+
+__all__ = [
+    "EXTRA_FIELDS",
+    "StuckChainWarning",
+    "choose_chain_method",
+    "mass_structure",
+    "nuts_sampler",
+    "reclaim_compiled_code",
+    "rerun_stuck_chains",
+    "run_chains",
+]
+
+#: Sampler statistics kept per draw; energy gives the E-BFMI.
+EXTRA_FIELDS = ("diverging", "num_steps", "energy")
+
+
+class StuckChainWarning(SbiChurnWarning):
+    """A NUTS chain did not move after warm-up and was rerun."""
+
+
+def reclaim_compiled_code(fraction: float = 0.5) -> bool:
+    """Clear JAX's compilation caches when this process's memory maps near Linux's limit.
+
+    Every fit compiles its sampler, and the compiled code stays mapped: numpyro 0.22 runs a
+    sampler without a progress bar through ``fori_collect``, which hands ``jax.jit`` a fresh
+    wrapper of the fit's closures as a *static* argument, so JAX's caches keep every fit's
+    programs alive (about 1 200 memory maps per one-chain fit here, 2 600 with four chains).
+    At ``vm.max_map_count`` (65 530 by default) LLVM can no longer map code and the process
+    dies with "LLVM compilation error: Cannot allocate memory", so a process fitting a few
+    dozen models (cross-validation, the SBC benchmark) would stop half-way. Above
+    ``fraction`` of the limit this calls :func:`jax.clear_caches` (other jitted code in the
+    process compiles again on its next call) and returns True. Elsewhere than Linux, or below
+    the mark, it does nothing and returns False.
+    """
+    try:
+        with open("/proc/sys/vm/max_map_count", "rb") as f:
+            limit = int(f.read())
+        with open("/proc/self/maps", "rb") as f:
+            used = sum(1 for _ in f)
+    except (OSError, ValueError):
+        return False
+    if used < fraction * limit:
+        return False
+    import jax
+
+    jax.clear_caches()
+    return True
+
+
+def choose_chain_method(num_chains: int, requested: str = "auto") -> str:
+    """How to run ``num_chains`` NUTS chains here.
+
+    ``"parallel"`` (one XLA host device per chain, both cores busy) needs
+    ``--xla_force_host_platform_device_count`` before JAX starts its backend; if the backend
+    is not up yet we set it, otherwise we fall back to ``"vectorized"`` (all chains in one
+    batched computation on one device), which beats ``"sequential"`` on a small machine.
+    """
+    if requested != "auto":
+        return requested
+    if num_chains == 1:
+        return "sequential"
+    import jax
+    from jax._src import xla_bridge
+
+    if not xla_bridge.backends_are_initialized():
+        flags = os.environ.get("XLA_FLAGS", "")
+        if "xla_force_host_platform_device_count" not in flags:
+            os.environ["XLA_FLAGS"] = (
+                f"{flags} --xla_force_host_platform_device_count={num_chains}".strip()
+            )
+    if jax.local_device_count() >= num_chains:
+        return "parallel"
+    return "vectorized"
+
+
+def nuts_sampler(
+    model: Callable,
+    *,
+    warmup: int,
+    draws: int,
+    chains: int,
+    chain_method: str,
+    dense_mass: bool | str,
+    target_accept: float,
+    max_tree_depth: int,
+    progress_bar: bool,
+) -> Any:
+    """An unrun ``numpyro.infer.MCMC`` of NUTS on ``model``: ``chains`` chains of ``warmup``
+    warm-up and ``draws`` kept draws, run by ``chain_method``; ``dense_mass`` as
+    :func:`mass_structure` reads it."""
+    from numpyro.infer import MCMC, NUTS, init_to_median
+
+    kernel = NUTS(
+        model,
+        dense_mass=mass_structure(dense_mass),
+        target_accept_prob=target_accept,
+        max_tree_depth=max_tree_depth,
+        # Prior medians (eps = 0) start every chain in the bulk; NumPyro's default,
+        # uniform on (-2, 2) unconstrained, starts precisions at e^-2 and wastes warm-up.
+        init_strategy=init_to_median(num_samples=15),
+    )
+    return MCMC(
+        kernel,
+        num_warmup=warmup,
+        num_samples=draws,
+        num_chains=chains,
+        chain_method=chain_method,
+        progress_bar=progress_bar,
+    )
+
+
+def run_chains(mcmc: Any, key: Any, model_kwargs: dict) -> tuple[dict, dict]:
+    """Run ``mcmc`` from ``key`` on the model's arguments: ``(draws, statistics)`` as numpy
+    arrays ``(n_chains, n_draws, ...)``, statistics those of :data:`EXTRA_FIELDS`."""
+    mcmc.run(key, extra_fields=EXTRA_FIELDS, **model_kwargs)
+    draws = to_host(mcmc.get_samples(group_by_chain=True))
+    return draws, to_host(mcmc.get_extra_fields(group_by_chain=True))
+
+
+def rerun_stuck_chains(
+    draws: dict, stats: dict, one_chain: Callable[[], Any], key: Any, model_kwargs: dict
+) -> tuple[list[int], list[int]]:
+    """Rerun, once each, the chains that did not move, from a new start; ``(rerun, stuck)``.
+
+    A chain whose every kept draw of the global parameters is the same had its step size
+    collapse in warm-up (its start lay where the sampler could not move), so it is no sample.
+    It is sampled again by a fresh one-chain sampler ``one_chain()`` with its own key
+    (``key`` folded with ``1 + chain``, so a new prior-median start), and its draws and
+    statistics replace the old ones in ``draws`` and ``stats``, in place. Returns the chains
+    rerun and those still stuck after it (the diagnostics name them), and warns
+    (:class:`StuckChainWarning`) when any was rerun.
+    """
+    import jax
+
+    from ..population.bayes_model import GLOBAL_SITES
+    from .chains import stuck_chain_headline, stuck_chains
+
+    def stuck_now() -> list[int]:
+        return stuck_chains({k: draws[k] for k in GLOBAL_SITES})
+
+    stuck = stuck_now()
+    if not stuck:
+        return [], []
+    n = next(iter(draws.values())).shape[0]
+    for chain in stuck:
+        new_draws, new_stats = run_chains(
+            one_chain(), jax.random.fold_in(key, 1 + chain), model_kwargs
+        )
+        for store, new in ((draws, new_draws), (stats, new_stats)):
+            for name, values in new.items():
+                store[name][chain] = values[0]
+    still = stuck_now()
+    moved = [c for c in stuck if c not in still]
+    outcome = (
+        "it was rerun once from a new start and moved"
+        if not still
+        else f"rerun once from a new start, chain(s) {still} still did not move"
+        + (f" (chain(s) {moved} did)" if moved else "")
+    )
+    message = f"{stuck_chain_headline(stuck, n)} (its warm-up failed); {outcome}"
+    # stacklevel: this function, _sample, _fit, fit, then the caller of fit.
+    warnings.warn(message, StuckChainWarning, stacklevel=5)
+    return stuck, still
+
+
+def mass_structure(dense_mass: bool | str) -> bool | list[tuple[str, ...]]:
+    """NumPyro's ``dense_mass`` for the predictor's setting (see the class docstring)."""
+    from ..population.bayes_model import GLOBAL_SITES
+
+    if dense_mass == "globals":
+        return [tuple(GLOBAL_SITES)]
+    if isinstance(dense_mass, bool):
+        return dense_mass
+    raise SbiChurnError(f"dense_mass must be True, False or 'globals'; got {dense_mass!r}")
+
+
+def to_host(arrays: dict) -> dict[str, np.ndarray]:
+    """Device arrays to numpy in one transfer."""
+    import jax
+
+    return {k: np.array(v) for k, v in jax.device_get(dict(arrays)).items()}  # writable copies
