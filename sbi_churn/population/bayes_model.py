@@ -4,14 +4,14 @@ Generative story, for a sequence of ``L`` levels with standardised features ``x_
 them) and telemetry on a subset ``O`` of the levels::
 
     a       ~ Normal(0, 2)                      difficulty_intercept
-    beta_f  ~ Normal(0, 1),  f = 1..F           difficulty_coef
+    beta_f  ~ Normal(0, 1/sqrt(F)),  f = 1..F   difficulty_coef
     sd_d    ~ HalfNormal(1)                     difficulty_sd
     eps_l   ~ Normal(0, 1),  l = 1..L           difficulty_eps
     skill_sd              ~ LogNormal(log 1, 0.5)
     c       = sqrt(1 + pi skill_sd^2 / 8)
     d_l     = c (a + x_l . beta + sd_d eps_l)   difficulty
     learning_rate         ~ LogNormal(log 0.1, 1),   g = c learning_rate
-    persistence_median    ~ LogNormal(log 5, 1)
+    persistence_median    ~ LogNormal(log 20, 1)
     persistence_sd        ~ LogNormal(log 0.8, 0.5)
     boredom_mean          ~ Beta(1, 30)
     boredom_concentration ~ LogNormal(log 20, 1.5)
@@ -88,15 +88,21 @@ Why these priors:
 * ``difficulty_intercept``: Normal(0, 2) spans first-attempt pass probabilities of about
   2 %-98 % for an average player; the data pin it down.
 * ``difficulty_coef``: features are standardised, so one unit of a coefficient is one standard
-  deviation of the feature; Normal(0, 1) allows strong effects and shrinks useless features.
+  deviation of the feature; Normal(0, 1/sqrt(F)) gives the ``F`` of them together a prior
+  spread of one logit unit whatever ``F`` is (with Normal(0, 1) each, a richer feature set
+  meant a wider prior difficulty: in the prior predictive check of the bundled forecast, five
+  covariates made the median game's worst level lose 82 % of its players), while one strong
+  feature (a coefficient of 1-2 standard deviations) stays within the prior's reach.
 * ``difficulty_sd``: HalfNormal(1): what features cannot explain is at most of the order of the
   whole difficulty spread. (Data-scaled residuals where observed, non-centred where not: see above.)
 * ``skill_sd``: LogNormal(0, 0.5): players differ by about as much as one attempt's noise,
   within a factor of 3 either way.
 * ``learning_rate``: LogNormal(log 0.1, 1): skill gained per failed attempt is small (0.01-0.7
   within two prior sd), never negative.
-* ``persistence_median`` / ``persistence_sd``: players tolerate a few failures on a level
-  (median 5, 0.7-35 within two sd); the log-scale spread 0.3-2 keeps the discretised
+* ``persistence_median`` / ``persistence_sd``: casual players retry a level many times
+  before they quit on it (median 20 failures, 2.7-150 within two sd; the default simulated
+  truth has 15); a prior median of 5 made every hard level a churn spike before any data (see
+  ``docs/concepts/predictors.md``). The log-scale spread 0.3-2 keeps the discretised
   distribution from collapsing onto one value, which would make its gradient vanish.
 * ``boredom_mean``: Beta(1, 30) has mean 3 % and 95 % of its mass below 10 %: quitting right after
   a pass is rare, as the 0.3 %-5 % churn rates of released games show.
@@ -249,7 +255,10 @@ def population_model(
         observed_levels = np.arange(n_levels)
 
     intercept = numpyro.sample("difficulty_intercept", dist.Normal(0.0, 2.0))
-    coef = numpyro.sample("difficulty_coef", dist.Normal(0.0, 1.0).expand([n_features]).to_event(1))
+    coef = numpyro.sample(
+        "difficulty_coef",
+        dist.Normal(0.0, 1.0 / np.sqrt(n_features)).expand([n_features]).to_event(1),
+    )
     sd_d = numpyro.sample("difficulty_sd", dist.HalfNormal(1.0))
     kappa_p = numpyro.sample("pass_precision", dist.LogNormal(np.log(100.0), 1.5))
     mean_d = intercept + features @ coef
@@ -326,7 +335,7 @@ def sample_population(skill_sd) -> PopulationParams:
     return PopulationParams(
         skill_sd=skill_sd,
         learning_rate=skill_scale(skill_sd) * learning,
-        persistence_median=numpyro.sample("persistence_median", dist.LogNormal(np.log(5.0), 1.0)),
+        persistence_median=numpyro.sample("persistence_median", dist.LogNormal(np.log(20.0), 1.0)),
         persistence_sd=numpyro.sample("persistence_sd", dist.LogNormal(np.log(0.8), 0.5)),
         boredom_mean=numpyro.sample("boredom_mean", dist.Beta(1.0, 30.0)),
         boredom_concentration=numpyro.sample(
