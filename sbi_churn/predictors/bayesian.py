@@ -102,8 +102,8 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         Add the level's position in the sequence as one more standardised covariate of the
         difficulty, ``z_l = (l - (L + 1)/2) / sd(1..L)`` with ``L`` the fitted sequence's
         length (its coefficient is the last entry of ``difficulty_coef``, with the prior of the
-        others, ``F`` counting it). Why: levels are designed in order, and what the features miss of a
-        level's difficulty drifts along the sequence; without the covariate a new level's
+        others, ``F`` counting it). Why: levels are designed in order, and what the features
+        miss of a level's difficulty drifts along the sequence; without the covariate a new level's
         residual is centred on 0, with it on the trend of the levels before it. Position is
         the slot, not the level: a level moved by :meth:`what_if` takes its new position.
     scale_precision:
