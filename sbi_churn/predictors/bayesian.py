@@ -36,7 +36,7 @@ sampled in the fit with the rest; their posterior is their prior, updated only b
 survivors at later levels say. Intervals are posterior predictive intervals of the *observed*
 rates (likelihood noise included); the mean-field rates are the ``*_latent`` columns.
 
-Why one module of some 420 lines: a third of it is the class docstring, which documents every
+Why one module of some 450 lines: a third of it is the class docstring, which documents every
 constructor parameter; the sampler itself is :mod:`~sbi_churn.predictors.nuts`, the
 predictive draws :mod:`~sbi_churn.predictors.bayes_predictive`.
 """
