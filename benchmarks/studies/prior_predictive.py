@@ -51,11 +51,11 @@ def sequences(world_seeds: list[int]):
         yield f"misspecified-{seed}", features, released
 
 
-def what_drives_it(model, args) -> list[str]:
-    """The bundled sequence's check with some priors replaced by fixed values."""
+def what_drives_it(model, args, features, released, priors) -> list[str]:
+    """The bundled sequence's check (``priors``: the one with every prior) with some priors
+    replaced by fixed values."""
     import numpy as np
 
-    name, features, released = next(sequences([]))
     from sbi_churn.predictors.design import ReleasedDesign
 
     with warnings.catch_warnings():
@@ -69,14 +69,17 @@ def what_drives_it(model, args) -> list[str]:
         "coefficients and intercept 0": flat,
         "both": {**flat, "persistence_median": args.persistence},
     }
-    lines = [f"== what drives it ({name}): some priors replaced by fixed values", ""]
+    lines = ["== what drives it (bundled): some priors replaced by fixed values", ""]
     lines.append(f"{'held fixed':32s}  pass 5-99 % (pairs)  churn <= 30 % (games)  worst churn q50")
     for label, fixed in variants.items():
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            check = model.prior_predictive(
-                features, released, draws=args.draws, seed=args.seed, fixed=fixed
-            )
+        if fixed is None:
+            check = priors  # the main table's draws: the same seed, nothing held
+        else:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                check = model.prior_predictive(
+                    features, released, draws=args.draws, seed=args.seed, fixed=fixed
+                )
         worst = check.quantiles().loc["highest churn_rate of a game", "q50"]
         lines.append(
             f"{label:32s}  {check.share_within()['pass_rate']:19.1%}  "
@@ -102,14 +105,16 @@ def main() -> None:
         "",
     ]
     model = BayesianPopulationPredictor(position_trend=True)
+    checked = {}
     for name, features, released in sequences(args.world_seeds):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the uninformative-feature notes of the fits
             check = model.prior_predictive(features, released, draws=args.draws, seed=args.seed)
+        checked[name] = (features, released, check)
         lines += [f"== {name} ({len(features)} levels, {len(released)} released)", check.to_text()]
         lines.append("")
         print("\n".join(lines[-3:]), flush=True)
-    lines += what_drives_it(model, args)
+    lines += what_drives_it(model, args, *checked["bundled"])
     RESULT.write_text("\n".join(lines))
     print(f"wrote {RESULT}")
 
