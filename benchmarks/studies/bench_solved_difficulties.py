@@ -50,17 +50,18 @@ from sbi_churn.population.typegrid import DEFAULT_GRID, PopulationParams, level_
 SOLVED_GLOBALS = [s for s in GLOBAL_SITES if s != "pass_precision"]
 
 
-def root_accuracy(n_draws: int = 40, seed: int = 0) -> float:
-    """Largest |solved - forward| pass-rate gap over prior draws of the population."""
+def root_accuracy(n_draws: int = 40, seed: int = 0) -> np.ndarray:
+    """|solved - forward| pass-rate gaps (largest over levels) for prior draws of the
+    population whose pass rates are all inside (1e-3, 1 - 1e-3), sorted."""
     rng = np.random.default_rng(seed)
-    worst = 0.0
-    for _ in range(n_draws):
+    gaps = []
+    while len(gaps) < n_draws:
         skill = float(np.exp(rng.normal(0, 0.5)))
         c = float(skill_scale(skill))
         params = PopulationParams(
             skill,
             c * float(np.exp(rng.normal(np.log(0.1), 1))),
-            float(np.exp(rng.normal(np.log(5), 1))),
+            float(np.exp(rng.normal(np.log(20), 1))),
             float(np.exp(rng.normal(np.log(0.8), 0.5))),
             0.02,
             30.0,
@@ -68,11 +69,11 @@ def root_accuracy(n_draws: int = 40, seed: int = 0) -> float:
         d = c * rng.normal(rng.normal(0, 2), abs(rng.normal(0, 1.0)) + 0.1, 120)
         forward = level_rates(jnp.asarray(d, jnp.float32), params)
         p = np.asarray(forward["pass_rate"])
-        if not np.all((p > 1e-4) & (p < 1 - 1e-4)):
+        if not np.all((p > 1e-3) & (p < 1 - 1e-3)):
             continue
         back = solve_cascade(forward["pass_rate"], np.ones(120, bool), np.zeros(120), params)
-        worst = max(worst, float(np.abs(np.asarray(back["pass_rate"]) - p).max()))
-    return worst
+        gaps.append(float(np.abs(np.asarray(back["pass_rate"]) - p).max()))
+    return np.sort(gaps)
 
 
 def fit(model, kwargs: dict, sites: list[str], args) -> str:
@@ -111,7 +112,12 @@ def main() -> None:
     parser.add_argument("--draws", type=int, default=250)
     args = parser.parse_args()
     kwargs = bundled_model_kwargs()
-    print(f"root accuracy over prior draws: largest pass-rate gap {root_accuracy():.2e}")
+    gaps = root_accuracy()
+    print(
+        f"root accuracy over {gaps.size} prior draws, largest pass-rate gap of each: median "
+        f"{np.median(gaps):.1e}, 90th percentile {gaps[int(0.9 * gaps.size)]:.1e}, "
+        f"largest {gaps[-1]:.1e}"
+    )
     solved = gradient_ms(kwargs, DEFAULT_GRID, model=solved_population_model)
     package = gradient_ms(kwargs, DEFAULT_GRID)
     print(

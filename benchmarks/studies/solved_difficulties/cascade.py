@@ -1,24 +1,42 @@
-"""Study code (not the package's model): the mean-field cascade run level by level, with
-each observed level's difficulty solved from its pass rate (JAX, differentiable).
+"""Study code (not the package's model): the mean-field cascade with each observed level's
+difficulty solved from its pass rate (JAX, differentiable).
 
 :func:`~sbi_churn.population.typegrid.level_rates` maps difficulties ``d_1..d_L`` to rates.
 Here the map runs the other way on the levels with telemetry: given a level's mean-field pass
 rate ``p_l`` and the players who reach it (the survivors of the levels before), its difficulty
 is the one root ``d_l`` of
 
-    f_l(d) = sum_{s, m} w_l(s, m) E[1/A 1{pass} | s, m, d] - p_l = 0,
+    f_l(d) = sum_t w_l(t) h_l(t) = p_l,    h_l(t) = E[1/A 1{pass} | t, d_l],
 
-``w_l`` the share of type ``(s, m)`` among the level's players. ``f_l`` falls strictly with
-``d`` (every type passes less often and later on a harder level) from 1 to 0, so the root exists
-and is unique for ``0 < p_l < 1``. The survivors of level ``l`` then follow from ``d_l``, so one
-scan over the levels gives every difficulty, rate and survivor share. A level without telemetry
-keeps the difficulty it is given.
+over the player types ``t = (persistence, skill node)``, ``w_l(t)`` the share of type ``t``
+among level ``l``'s players. ``f_l`` falls strictly with ``d_l`` from 1 to 0, so the root exists
+and is unique for ``0 < p_l < 1``; a level without telemetry keeps the difficulty it is given.
 
-Derivatives: the root is found by Newton's method on ``logit f_l`` (a few steps from
-``d = -logit p_l``, steps clipped) inside :func:`jax.lax.custom_root`, so gradients come from the
-implicit function theorem, ``dd_l = -(df_l / dtheta) / f_l'(d_l)``, not from differentiating the
-iterations. The change of variables from ``d_l`` to ``p_l`` has the triangular Jacobian
-``dd_l / dp_l = 1 / f_l'(d_l)`` (earlier levels held fixed), returned as ``log_jacobian``.
+All levels are solved at once, with no scan over levels. ``f_l`` depends on ``d_j``, ``j <= l``
+(the survivors of earlier levels, and ``d_l``), and its Jacobian is lower triangular with a
+low-rank strict lower part,
+
+    df_l / dd_l = D_l = sum_t w_l(t) dh_l(t) / dd_l,
+    df_l / dd_j = sum_t A_l(t) B_j(t),   j < l,
+    A_l(t) = w_l(t) (h_l(t) - f_l),   B_j(t) = d log P_j(pass | t) / dd_j
+
+(a survivor share moves with ``d_j`` through ``log P_j(pass | t)``, renormalised over types).
+Every term comes from one pass of the vectorised mean field with a forward derivative, and the
+``L x L`` Jacobian from one matrix product, so a full Newton step on ``logit f_l(d) = logit
+p_l`` (levels without telemetry: ``d_l = given_l``) is one mean-field pass and one triangular
+solve. It starts from the difficulty that gives ``p_l`` to the level-1 population (a table
+lookup), takes ``NEWTON_STEPS`` full steps and ``CHORD_STEPS`` more with the last Jacobian.
+
+Derivatives: :func:`solve_difficulties` has a custom VJP from the implicit function theorem.
+With ``G(d, theta) = 0`` the root equations and ``M = dG/dd`` (lower triangular), a cotangent
+``v`` on ``d`` gives ``lambda = M^-T v`` (one triangular solve) and ``-lambda^T dG/dtheta``
+(one reverse pass of the mean field at fixed ``d``), never differentiating the iterations. The
+change of variables from ``d_l`` to ``p_l`` has the triangular Jacobian ``dd_l / dp_l = 1 /
+D_l`` (earlier levels held fixed), returned as ``log_jacobian``.
+
+This replaced a first version that scanned the levels one by one (3 Newton steps a level,
+``jax.lax.custom_root``): the same roots and gradients (to float32 precision), a gradient
+1.6-2x dearer (benchmarks/results/solved_difficulties.txt).
 """
 
 from __future__ import annotations
@@ -28,6 +46,7 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.scipy.linalg import solve_triangular
 
 from sbi_churn.population.typegrid import (
     DEFAULT_GRID,
@@ -37,35 +56,162 @@ from sbi_churn.population.typegrid import (
     persistence_pmf,
 )
 
-__all__ = ["NEWTON_STEPS", "solve_cascade"]
+__all__ = ["CHORD_STEPS", "NEWTON_STEPS", "cascade_terms", "solve_cascade", "solve_difficulties"]
 
-NEWTON_STEPS = 3
-"""Newton steps per level, from a start carried over from the level before (module docstring);
-tests check the root against the forward mean field."""
-_MAX_STEP = 2.0  # clip on one Newton step, in difficulty units: keeps the first steps safe
+NEWTON_STEPS = 2
+"""Full Newton steps from the first guess; the study checks the root's accuracy."""
+CHORD_STEPS = 2
+"""Then steps with the last full step's Jacobian (a forward pass each, no derivatives)."""
+_MAX_STEP = 2.0  # clip on one Newton step per level, in difficulty units
 
 
-def _failed_through(d, skill, learning, attempt, upto):
-    """``Q_k``, the probability that attempts ``1..k`` all fail, per skill node ``(n_skill, K)``.
+def _per_type(d, params: PopulationParams, grid: TypeGrid):
+    """Per type and level ``(K, S, L)`` (persistence, skill node, level): ``h``
+    (``E[1/A 1{pass}]``), ``E[1/A^2 1{pass}]``, ``log P(pass)`` and ``Q`` (fail-out
+    probability), as in ``typegrid.level_rates``.
 
-    ``upto`` is the upper-triangular 0/1 matrix of the attempt axis: the sum of log failures
-    over earlier attempts is one small matrix product, cheaper in XLA on CPU than a cumulative
-    sum, and the only cumulative operation a level needs.
+    The persistence (= attempt) axis leads, so each sum over earlier attempts is one plain
+    ``(K, K) @ (K, S L)`` matrix product with no transposes (1.5x faster than the
+    ``(S, K, L)`` layout with ``einsum`` here).
     """
-    return jnp.exp(-jax.nn.softplus(skill[:, None] + learning * attempt[None, :] - d) @ upto)
+    z_nodes, _ = grid.skill_nodes()
+    dtype = d.dtype
+    n_attempts, n_skill, n_levels = grid.n_attempts, grid.n_skill, d.shape[0]
+    attempt = jnp.arange(n_attempts, dtype=dtype)
+    skill = params.skill_sd * jnp.asarray(z_nodes, dtype=dtype)
+    logits = skill[None, :, None] + params.learning_rate * attempt[:, None, None] - d[None, None]
+    log_fail = -jax.nn.softplus(logits)
+    upto = jnp.asarray(np.tril(np.ones((n_attempts, n_attempts))), dtype=dtype)
+
+    def through(x):  # sum over attempts 1..m, for every m
+        return (upto @ x.reshape(n_attempts, -1)).reshape(n_attempts, n_skill, n_levels)
+
+    q = jnp.exp(through(log_fail))
+    q_before = jnp.concatenate([jnp.ones_like(q[:1]), q[:-1]], axis=0)
+    k = (attempt + 1.0)[:, None, None]
+    passed_at = q_before - q
+    h = through(passed_at / k)
+    h_sq = through(passed_at / k**2)
+    log_pass = jnp.log1p(-jnp.minimum(q, 1.0 - 1e-7))
+    return h, h_sq, log_pass, q
 
 
-def _level_terms(q, tail, w, k):
-    """The level's mean-field sums from ``Q_k``: ``(E[1/A 1{pass}], E[1/A^2 1{pass}],
-    P(fail out))`` over its players.
+def _weights(log_pass, params: PopulationParams, grid: TypeGrid):
+    """Survivor shares ``w_l(t)``, ``(K, S, L)``, normalised per level."""
+    dtype = log_pass.dtype
+    n_levels = log_pass.shape[-1]
+    _, w_nodes = grid.skill_nodes()
+    earlier = jnp.asarray(np.triu(np.ones((n_levels, n_levels)), 1), dtype=dtype)
+    log_surv = log_pass @ earlier
+    pmf = persistence_pmf(params.persistence_median, params.persistence_sd, grid.max_failures)
+    log_w0 = (
+        jnp.log(jnp.maximum(pmf, 1e-30)).astype(dtype)[:, None]
+        + jnp.log(jnp.asarray(w_nodes, dtype=dtype))[None, :]
+    )
+    log_w = log_w0[:, :, None] + log_surv
+    return jax.nn.softmax(log_w, axis=(0, 1))
 
-    ``tail[s, k]`` is the share of players of skill ``s`` who tolerate at least ``k - 1``
-    failures (so reach attempt ``k`` if they keep failing), ``w[s, m]`` the share of type
-    ``(s, m)``; a type ``(s, m)`` fails out with probability ``Q_{m+1}``.
+
+def cascade_terms(d, params: PopulationParams, grid: TypeGrid = DEFAULT_GRID) -> dict:
+    """Mean-field rates of difficulties ``d`` and the pass rate's Jacobian terms (docstring).
+
+    Returns ``pass_rate`` ``f``, ``pass_rate_sq``, ``p_fail_out``, ``slope`` (``D_l``) and the
+    type-by-level factors ``A`` and ``B`` of the strict lower part, shapes ``(L,)`` and
+    ``(S * K, L)``. Differentiable.
     """
-    q_before = jnp.concatenate([jnp.ones_like(q[:, :1]), q[:, :-1]], axis=1)
-    passed_at = tail * (q_before - q)
-    return jnp.sum(passed_at / k), jnp.sum(passed_at / k**2), jnp.sum(w * q)
+    ones = jnp.ones_like(d)
+    (h, h_sq, log_pass, q), (dh, _, dlog_pass, _) = jax.jvp(
+        lambda x: _per_type(x, params, grid), (d,), (ones,)
+    )
+    w = _weights(log_pass, params, grid)
+    f = jnp.sum(w * h, axis=(0, 1))
+    n_types = h.shape[0] * h.shape[1]
+    return {
+        "pass_rate": f,
+        "pass_rate_sq": jnp.sum(w * h_sq, axis=(0, 1)),
+        "p_fail_out": jnp.sum(w * q, axis=(0, 1)),
+        "slope": jnp.sum(w * dh, axis=(0, 1)),
+        "A": (w * (h - f)).reshape(n_types, -1),
+        "B": dlog_pass.reshape(n_types, -1),
+    }
+
+
+def _logit(p):
+    return jnp.log(p) - jnp.log1p(-p)
+
+
+def _root_gap(d, params, target_logit, given, observed, grid):
+    """``G(d)``: ``logit f_l - target_l`` where observed, ``d_l - given_l`` elsewhere."""
+    h, _, log_pass, _ = _per_type(d, params, grid)
+    f = jnp.sum(_weights(log_pass, params, grid) * h, axis=(0, 1))
+    f = jnp.clip(f, 1e-7, 1.0 - 1e-7)
+    return jnp.where(observed, _logit(f) - target_logit, d - given)
+
+
+def _gap_jacobian(d, params, target_logit, given, observed, grid):
+    """``(G(d), M = dG/dd)``: ``M`` lower triangular, from :func:`cascade_terms`."""
+    terms = cascade_terms(d, params, grid)
+    f = jnp.clip(terms["pass_rate"], 1e-7, 1.0 - 1e-7)
+    n = d.shape[0]
+    lower = jnp.tril(terms["A"].T @ terms["B"], -1) + jnp.diag(terms["slope"])
+    scaled = lower / (f * (1.0 - f))[:, None]
+    m = jnp.where(observed[:, None], scaled, jnp.eye(n, dtype=d.dtype))
+    gap = jnp.where(observed, _logit(f) - target_logit, d - given)
+    return gap, m
+
+
+@partial(jax.custom_vjp, nondiff_argnums=(4,))
+def solve_difficulties(params, target_logit, given, observed, grid):
+    """Difficulties ``d`` with ``logit f_l(d) = target_logit_l`` where ``observed`` and
+    ``d_l = given_l`` elsewhere (module docstring); ``(L,)`` arrays, ``observed`` boolean."""
+    return _solve(params, target_logit, given, observed, grid)[0]
+
+
+def _first_guess(params, target_logit, grid):
+    """``d_l`` whose pass rate *for the level-1 population* is ``target_l``: the root of a
+    one-level map read off a table of ``_GUESS_POINTS`` difficulties by interpolation."""
+    dtype = target_logit.dtype
+    table = jnp.linspace(-12.0, 16.0, _GUESS_POINTS, dtype=dtype)
+    h, _, _, _ = _per_type(table, params, grid)
+    _, w_nodes = grid.skill_nodes()
+    pmf = persistence_pmf(params.persistence_median, params.persistence_sd, grid.max_failures)
+    w0 = pmf.astype(dtype)[:, None, None] * jnp.asarray(w_nodes, dtype=dtype)[None, :, None]
+    f = jnp.clip(jnp.sum(w0 * h, axis=(0, 1)), 1e-7, 1.0 - 1e-7)
+    # f falls with d: interpolate d against -logit f, which rises.
+    return jnp.interp(-target_logit, -_logit(f), table)
+
+
+_GUESS_POINTS = 64
+
+
+def _solve(params, target_logit, given, observed, grid):
+    d = jnp.where(observed, _first_guess(params, target_logit, grid), given)
+    for step_index in range(NEWTON_STEPS + CHORD_STEPS):
+        if step_index < NEWTON_STEPS:
+            gap, m = _gap_jacobian(d, params, target_logit, given, observed, grid)
+        else:  # the last full step's Jacobian again: a forward pass only
+            gap = _root_gap(d, params, target_logit, given, observed, grid)
+        step = solve_triangular(m, -gap, lower=True)
+        d = d + jnp.clip(step, -_MAX_STEP, _MAX_STEP)
+    return d, m
+
+
+def _solve_fwd(params, target_logit, given, observed, grid):
+    d, m = _solve(params, target_logit, given, observed, grid)
+    return d, (d, m, params, target_logit, given, observed)
+
+
+def _solve_bwd(grid, residuals, v):
+    d, m, params, target_logit, given, observed = residuals
+    lam = solve_triangular(m, v, lower=True, trans="T")
+    _, vjp = jax.vjp(
+        lambda p, t, g: _root_gap(d, p, t, g, observed, grid), params, target_logit, given
+    )
+    params_bar, target_bar, given_bar = vjp(-lam)
+    return params_bar, target_bar, given_bar, None
+
+
+solve_difficulties.defvjp(_solve_fwd, _solve_bwd)
 
 
 @partial(jax.jit, static_argnames="grid")
@@ -95,72 +241,21 @@ def solve_cascade(
     players), ``churn_rate``, ``p_fail_out`` and ``log_jacobian`` (``log |dd_l / dp_l|``,
     0 where not observed).
     """
-    z_nodes, w_nodes = grid.skill_nodes()
     dtype = jnp.result_type(pass_rate, float)
-    attempt = jnp.arange(grid.n_attempts, dtype=dtype)
-    skill = params.skill_sd * jnp.asarray(z_nodes, dtype=dtype)
-    learning = params.learning_rate
-    upto = jnp.asarray(np.triu(np.ones((grid.n_attempts, grid.n_attempts))), dtype=dtype)
-    log_w0 = jnp.log(jnp.asarray(w_nodes, dtype=dtype))[:, None] + jnp.log(
-        jnp.maximum(
-            persistence_pmf(params.persistence_median, params.persistence_sd, grid.max_failures),
-            1e-30,
-        )
-    )[None, :].astype(dtype)
-
-    k = attempt + 1.0
-
-    def level(carry, inputs):
-        log_w, offset = carry
-        p_target, is_observed, d_given = inputs
-        w = jax.nn.softmax(log_w.ravel()).reshape(log_w.shape)
-        tail = w @ upto.T  # the pass-rate sums need only these tail shares, once a level
-
-        def share(d):
-            return _level_terms(_failed_through(d, skill, learning, attempt, upto), tail, w, k)[0]
-
-        target_logit = jnp.log(p_target) - jnp.log1p(-p_target)
-
-        def newton_step(d):
-            f, slope = jax.jvp(share, (d,), (jnp.ones_like(d),))
-            f = jnp.clip(f, 1e-12, 1.0 - 1e-7)
-            gap = jnp.log(f) - jnp.log1p(-f) - target_logit
-            move = gap * f * (1.0 - f) / jnp.minimum(slope, -1e-12)
-            return d - jnp.clip(move, -_MAX_STEP, _MAX_STEP)
-
-        root = jax.lax.stop_gradient(offset - target_logit)
-        for _ in range(NEWTON_STEPS):
-            root = jax.lax.stop_gradient(newton_step(root))
-        # One last Newton step from the root, differentiated: at the root it moves d by ~0 and
-        # its derivative is the implicit function theorem's, -(dgap/dtheta) / (dgap/dd).
-        d = jnp.where(is_observed, newton_step(root), d_given)
-        q, dq = jax.jvp(
-            lambda x: _failed_through(x, skill, learning, attempt, upto), (d,), (jnp.ones_like(d),)
-        )
-        (pass_rate, pass_rate_sq, fail_out), (slope, _, _) = jax.jvp(
-            lambda x: _level_terms(x, tail, w, k), (q,), (dq,)
-        )
-        log_jacobian = jnp.where(is_observed, -jnp.log(jnp.maximum(-slope, 1e-30)), 0.0)
-        out = {
-            "difficulty": d,
-            "pass_rate": pass_rate,
-            "pass_rate_sq": pass_rate_sq,
-            "p_fail_out": fail_out,
-            "log_jacobian": log_jacobian,
-        }
-        log_w = log_w + jnp.log1p(-jnp.minimum(q, 1.0 - 1e-7))
-        p_here = jnp.clip(pass_rate, 1e-6, 1.0 - 1e-6)
-        offset = d + jnp.log(p_here) - jnp.log1p(-p_here)
-        return (log_w - jnp.max(log_w), offset), out
-
     pass_rate = jnp.asarray(pass_rate, dtype=dtype)
-    safe_target = jnp.where(observed, pass_rate, 0.5)
-    _, out = jax.lax.scan(
-        level,
-        (log_w0, jnp.zeros((), dtype)),
-        (safe_target, jnp.asarray(observed), jnp.asarray(difficulty, dtype=dtype)),
+    observed = jnp.asarray(observed)
+    target = jnp.where(observed, pass_rate, 0.5)
+    d = solve_difficulties(
+        params, _logit(target), jnp.asarray(difficulty, dtype=dtype), observed, grid
     )
+    terms = cascade_terms(d, params, grid)
     alpha, beta = boredom_params(params.boredom_mean, params.boredom_concentration)
-    boredom = alpha / (alpha + beta + jnp.arange(pass_rate.shape[0], dtype=dtype))
-    out["churn_rate"] = out["p_fail_out"] + (1.0 - out["p_fail_out"]) * boredom
-    return out
+    boredom = alpha / (alpha + beta + jnp.arange(d.shape[0], dtype=dtype))
+    return {
+        "difficulty": d,
+        "pass_rate": terms["pass_rate"],
+        "pass_rate_sq": terms["pass_rate_sq"],
+        "p_fail_out": terms["p_fail_out"],
+        "log_jacobian": jnp.where(observed, -jnp.log(jnp.maximum(-terms["slope"], 1e-30)), 0.0),
+        "churn_rate": terms["p_fail_out"] + (1.0 - terms["p_fail_out"]) * boredom,
+    }

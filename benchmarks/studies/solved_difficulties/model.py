@@ -9,14 +9,14 @@ Generative story, for a sequence of ``L`` levels with standardised features ``x_
 them) and telemetry on a subset ``O`` of the levels::
 
     a       ~ Normal(0, 2)                      difficulty_intercept
-    beta_f  ~ Normal(0, 1),  f = 1..F           difficulty_coef
+    beta_f  ~ Normal(0, 1/sqrt(F)),  f = 1..F   difficulty_coef
     sd_d    ~ HalfNormal(1)                     difficulty_sd
     r_l     ~ Normal(0, sd_d),  l = 1..L        the level's residual difficulty
     skill_sd              ~ LogNormal(log 1, 0.5)
     c       = sqrt(1 + pi skill_sd^2 / 8)
     d_l     = c (a + x_l . beta + r_l)          difficulty
     learning_rate         ~ LogNormal(log 0.1, 1),   g = c learning_rate
-    persistence_median    ~ LogNormal(log 5, 1)
+    persistence_median    ~ LogNormal(log 20, 1)
     persistence_sd        ~ LogNormal(log 0.8, 0.5)
     boredom_mean          ~ Beta(1, 30)
     boredom_concentration ~ LogNormal(log 20, 1.5)
@@ -41,7 +41,7 @@ globals, and ``kappa`` is its misfit.
 How NUTS sees it: the observed levels' residuals are not sampled. Given the globals and the
 earlier levels, a level's mean-field pass rate falls strictly with ``r_l``, so the observed
 pass rate fixes ``r_l`` (``cascade.solve_cascade`` solves for it,
-level by level). The density of the observation is then the change of variables
+every level at once). The density of the observation is then the change of variables
 
     log p(pass_rate_obs_l | globals, levels < l)
         = log Normal(r*_l; 0, sqrt(sd_d^2 + s_l^2)) + log |dr_l / dpass_l|,
@@ -153,7 +153,10 @@ def solved_population_model(
     observed[observed_levels] = True
 
     intercept = numpyro.sample("difficulty_intercept", dist.Normal(0.0, 2.0))
-    coef = numpyro.sample("difficulty_coef", dist.Normal(0.0, 1.0).expand([n_features]).to_event(1))
+    coef = numpyro.sample(
+        "difficulty_coef",
+        dist.Normal(0.0, 1.0 / np.sqrt(n_features)).expand([n_features]).to_event(1),
+    )
     sd_d = numpyro.sample("difficulty_sd", dist.HalfNormal(1.0))
     skill_sd = numpyro.sample("skill_sd", dist.LogNormal(0.0, 0.5))
     population = sample_population(skill_sd)
@@ -189,6 +192,7 @@ def solved_population_model(
     numpyro.deterministic("pass_log_density", log_density)
     eps = eps.at[at].set(resid * sd_d / spread2)  # E[r_l | globals] / sd_d
     numpyro.deterministic("difficulty_eps", eps)
+    numpyro.deterministic("difficulty", rates["difficulty"])
     numpyro.deterministic("pass_rate_latent", rates["pass_rate"])
     numpyro.deterministic("pass_rate_sq_latent", rates["pass_rate_sq"])
     churn_mean = numpyro.deterministic("churn_rate_latent", rates["churn_rate"])
