@@ -58,6 +58,9 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument("--levels", type=int, default=168)
     parser.add_argument("--players", type=int, default=100_000)
     parser.add_argument("--data-seed", type=int, default=0)
+    parser.add_argument(
+        "--save-draws", type=Path, help="folder for each world's draws of the globals (.npz)"
+    )
     return parser.parse_args()
 
 
@@ -137,6 +140,9 @@ def run_world(name: str, args: argparse.Namespace) -> dict:
     tail = float(min(np.min(v.values) for v in az.ess(posterior, method="tail").data_vars.values()))
     worst = min(bulk, key=bulk.get)
 
+    if args.save_draws:
+        args.save_draws.mkdir(parents=True, exist_ok=True)
+        np.savez(args.save_draws / f"{name}.npz", **{k: samples[k] for k in SOLVED_GLOBALS})
     flat = {k: np.asarray(v).reshape(-1, *np.shape(v)[2:]) for k, v in samples.items()}
     observed = np.zeros(len(levels), dtype=bool)
     observed[observed_levels] = True
