@@ -37,10 +37,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from numpyro.infer import MCMC, NUTS, init_to_median
+from solved_difficulties.blocked import BlockedGrid
+from solved_difficulties.cascade import solve_cascade
 from solved_difficulties.model import solved_population_model
 
 from sbi_churn.population.bayes_model import GLOBAL_SITES, population_params, skill_scale
-from sbi_churn.population.typegrid import DEFAULT_GRID, level_rates
+from sbi_churn.population.typegrid import DEFAULT_GRID, TypeGrid
 from sbi_churn.predictors.base import check_fit_inputs
 from sbi_churn.predictors.bayesian import _covariates
 from sbi_churn.predictors.design import ReleasedDesign
@@ -58,6 +60,15 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument("--levels", type=int, default=168)
     parser.add_argument("--players", type=int, default=100_000)
     parser.add_argument("--data-seed", type=int, default=0)
+    parser.add_argument("--max-failures", type=int, default=DEFAULT_GRID.max_failures)
+    parser.add_argument(
+        "--residual-df", type=float, help="Student-t residuals with these degrees of freedom"
+    )
+    parser.add_argument(
+        "--blocked",
+        action="store_true",
+        help="a blocked attempt axis (solved_difficulties.blocked.BlockedGrid()) instead",
+    )
     parser.add_argument(
         "--save-draws", type=Path, help="folder for each world's draws of the globals (.npz)"
     )
@@ -76,18 +87,22 @@ def covariates(features, human, cut: int):
     return x, human_by_level, fitted
 
 
-def forecast(draws: dict, x: np.ndarray, observed: np.ndarray, players, rng) -> dict:
+def forecast(draws: dict, x: np.ndarray, players, grid, rng, residual_df=None) -> dict:
     """Predictive draws of every level's telemetry ``(draws, L)`` (module docstring)."""
     n_draws = draws["difficulty_intercept"].shape[0]
     n_levels = x.shape[0]
     scale = skill_scale(draws["skill_sd"])
     mean_d = draws["difficulty_intercept"][:, None] + draws["difficulty_coef"] @ x.T
-    eps = rng.normal(size=(n_draws, n_levels))
+    shape = (n_draws, n_levels)
+    eps = rng.normal(size=shape) if residual_df is None else rng.standard_t(residual_df, shape)
     d = scale[:, None] * (mean_d + draws["difficulty_sd"][:, None] * eps)
     through = draws["solved_difficulty"].shape[1]
     d[:, :through] = draws["solved_difficulty"]  # solved where observed, sampled elsewhere
     population = population_params(draws)._replace(temperature=np.ones(n_draws))
-    rates = jax.vmap(lambda dd, p: level_rates(dd, p, DEFAULT_GRID))(
+    # the model's own mean field on the model's grid: every difficulty given, none solved
+    none = np.zeros(n_levels, dtype=bool)
+    half = jnp.full(n_levels, 0.5, jnp.float32)
+    rates = jax.jit(jax.vmap(lambda dd, p: solve_cascade(half, none, dd, p, grid)))(
         jnp.asarray(d, jnp.float32), jax.tree.map(jnp.asarray, population)
     )
     pass_mean = np.asarray(rates["pass_rate"], dtype=float)
@@ -104,6 +119,7 @@ def run_world(name: str, args: argparse.Namespace) -> dict:
     from bench_worlds import build_world
 
     features, human, cut, _ = build_world(name, args)
+    grid = BlockedGrid() if args.blocked else TypeGrid(DEFAULT_GRID.n_skill, args.max_failures)
     x, human_by_level, fitted = covariates(features, human, cut)
     levels = human_by_level.index.to_numpy()
     observed_levels = fitted.index.to_numpy() - 1
@@ -113,6 +129,8 @@ def run_world(name: str, args: argparse.Namespace) -> dict:
         "pass_rate": fitted["pass_rate"].to_numpy(),
         "churn_rate": fitted["churn_rate"].to_numpy(),
         "players": fitted["players"].to_numpy(dtype=float),
+        "grid": grid,
+        "residual_df": args.residual_df,
     }
     kernel = NUTS(
         solved_population_model,
@@ -144,15 +162,14 @@ def run_world(name: str, args: argparse.Namespace) -> dict:
         args.save_draws.mkdir(parents=True, exist_ok=True)
         np.savez(args.save_draws / f"{name}.npz", **{k: samples[k] for k in SOLVED_GLOBALS})
     flat = {k: np.asarray(v).reshape(-1, *np.shape(v)[2:]) for k, v in samples.items()}
-    observed = np.zeros(len(levels), dtype=bool)
-    observed[observed_levels] = True
     # every level's players: the fitted ones', and the held-out ones' from their telemetry
     predictive = forecast(
         {**flat, "solved_difficulty": flat["difficulty"]},
         x,
-        observed,
         human_by_level["players"].to_numpy(),
+        grid,
         np.random.default_rng(0),
+        args.residual_df,
     )
     held = levels > cut
     scores = {}
@@ -209,8 +226,9 @@ def main() -> None:
     args = parse_args()
     print(
         f"solved model, NUTS {args.chains} x ({args.warmup} + {args.draws}), dense mass over "
-        f"the globals, target_accept 0.85, seed 0; grid {DEFAULT_GRID.n_skill} x "
-        f"{DEFAULT_GRID.max_failures}",
+        "the globals, target_accept 0.85, seed 0; grid "
+        + (str(BlockedGrid()) if args.blocked else f"8 x {args.max_failures}")
+        + ("" if args.residual_df is None else f"; Student-t residuals, {args.residual_df} df"),
         flush=True,
     )
     pooled: dict[str, list] = {}

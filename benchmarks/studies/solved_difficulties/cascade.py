@@ -65,10 +65,27 @@ CHORD_STEPS = 2
 _MAX_STEP = 2.0  # clip on one Newton step per level, in difficulty units
 
 
+def _attempt_axis(grid) -> tuple[np.ndarray, np.ndarray]:
+    """Each attempt-axis entry's number of attempts ``b_j`` and middle attempt ``m_j``: ones
+    and ``1..K`` for a :class:`TypeGrid`, blocks for a
+    :class:`~solved_difficulties.blocked.BlockedGrid`."""
+    if isinstance(grid, TypeGrid):
+        return np.ones(grid.n_attempts), np.arange(1.0, grid.n_attempts + 1.0)
+    return grid.sizes_and_middles()
+
+
+def _persistence(params: PopulationParams, grid):
+    """Persistence mass per attempt-axis entry, ``(K,)``."""
+    if isinstance(grid, TypeGrid):
+        return persistence_pmf(params.persistence_median, params.persistence_sd, grid.max_failures)
+    return grid.persistence(params.persistence_median, params.persistence_sd)
+
+
 def _per_type(d, params: PopulationParams, grid: TypeGrid):
     """Per type and level ``(K, S, L)`` (persistence, skill node, level): ``h``
     (``E[1/A 1{pass}]``), ``E[1/A^2 1{pass}]``, ``log P(pass)`` and ``Q`` (fail-out
-    probability), as in ``typegrid.level_rates``.
+    probability), as in ``typegrid.level_rates`` (on a blocked axis, with the pass probability
+    of a block's middle attempt for all of its attempts).
 
     The persistence (= attempt) axis leads, so each sum over earlier attempts is one plain
     ``(K, K) @ (K, S L)`` matrix product with no transposes (1.5x faster than the
@@ -77,10 +94,10 @@ def _per_type(d, params: PopulationParams, grid: TypeGrid):
     z_nodes, _ = grid.skill_nodes()
     dtype = d.dtype
     n_attempts, n_skill, n_levels = grid.n_attempts, grid.n_skill, d.shape[0]
-    attempt = jnp.arange(n_attempts, dtype=dtype)
+    size, middle = (jnp.asarray(a, dtype=dtype)[:, None, None] for a in _attempt_axis(grid))
     skill = params.skill_sd * jnp.asarray(z_nodes, dtype=dtype)
-    logits = skill[None, :, None] + params.learning_rate * attempt[:, None, None] - d[None, None]
-    log_fail = -jax.nn.softplus(logits)
+    logits = skill[None, :, None] + params.learning_rate * (middle - 1.0) - d[None, None]
+    log_fail = -jax.nn.softplus(logits) * size
     upto = jnp.asarray(np.tril(np.ones((n_attempts, n_attempts))), dtype=dtype)
 
     def through(x):  # sum over attempts 1..m, for every m
@@ -88,10 +105,9 @@ def _per_type(d, params: PopulationParams, grid: TypeGrid):
 
     q = jnp.exp(through(log_fail))
     q_before = jnp.concatenate([jnp.ones_like(q[:1]), q[:-1]], axis=0)
-    k = (attempt + 1.0)[:, None, None]
     passed_at = q_before - q
-    h = through(passed_at / k)
-    h_sq = through(passed_at / k**2)
+    h = through(passed_at / middle)
+    h_sq = through(passed_at / middle**2)
     log_pass = jnp.log1p(-jnp.minimum(q, 1.0 - 1e-7))
     return h, h_sq, log_pass, q
 
@@ -103,7 +119,7 @@ def _weights(log_pass, params: PopulationParams, grid: TypeGrid):
     _, w_nodes = grid.skill_nodes()
     earlier = jnp.asarray(np.triu(np.ones((n_levels, n_levels)), 1), dtype=dtype)
     log_surv = log_pass @ earlier
-    pmf = persistence_pmf(params.persistence_median, params.persistence_sd, grid.max_failures)
+    pmf = _persistence(params, grid)
     log_w0 = (
         jnp.log(jnp.maximum(pmf, 1e-30)).astype(dtype)[:, None]
         + jnp.log(jnp.asarray(w_nodes, dtype=dtype))[None, :]
@@ -174,7 +190,7 @@ def _first_guess(params, target_logit, grid):
     table = jnp.linspace(-12.0, 16.0, _GUESS_POINTS, dtype=dtype)
     h, _, _, _ = _per_type(table, params, grid)
     _, w_nodes = grid.skill_nodes()
-    pmf = persistence_pmf(params.persistence_median, params.persistence_sd, grid.max_failures)
+    pmf = _persistence(params, grid)
     w0 = pmf.astype(dtype)[:, None, None] * jnp.asarray(w_nodes, dtype=dtype)[None, :, None]
     f = jnp.clip(jnp.sum(w0 * h, axis=(0, 1)), 1e-7, 1.0 - 1e-7)
     # f falls with d: interpolate d against -logit f, which rises.
