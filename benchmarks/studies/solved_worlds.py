@@ -62,9 +62,6 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument("--data-seed", type=int, default=0)
     parser.add_argument("--max-failures", type=int, default=DEFAULT_GRID.max_failures)
     parser.add_argument(
-        "--residual-df", type=float, help="Student-t residuals with these degrees of freedom"
-    )
-    parser.add_argument(
         "--blocked",
         action="store_true",
         help="a blocked attempt axis (solved_difficulties.blocked.BlockedGrid()) instead",
@@ -87,14 +84,13 @@ def covariates(features, human, cut: int):
     return x, human_by_level, fitted
 
 
-def forecast(draws: dict, x: np.ndarray, players, grid, rng, residual_df=None) -> dict:
+def forecast(draws: dict, x: np.ndarray, players, grid, rng) -> dict:
     """Predictive draws of every level's telemetry ``(draws, L)`` (module docstring)."""
     n_draws = draws["difficulty_intercept"].shape[0]
     n_levels = x.shape[0]
     scale = skill_scale(draws["skill_sd"])
     mean_d = draws["difficulty_intercept"][:, None] + draws["difficulty_coef"] @ x.T
-    shape = (n_draws, n_levels)
-    eps = rng.normal(size=shape) if residual_df is None else rng.standard_t(residual_df, shape)
+    eps = rng.normal(size=(n_draws, n_levels))
     d = scale[:, None] * (mean_d + draws["difficulty_sd"][:, None] * eps)
     through = draws["solved_difficulty"].shape[1]
     d[:, :through] = draws["solved_difficulty"]  # solved where observed, sampled elsewhere
@@ -130,7 +126,6 @@ def run_world(name: str, args: argparse.Namespace) -> dict:
         "churn_rate": fitted["churn_rate"].to_numpy(),
         "players": fitted["players"].to_numpy(dtype=float),
         "grid": grid,
-        "residual_df": args.residual_df,
     }
     kernel = NUTS(
         solved_population_model,
@@ -169,7 +164,6 @@ def run_world(name: str, args: argparse.Namespace) -> dict:
         human_by_level["players"].to_numpy(),
         grid,
         np.random.default_rng(0),
-        args.residual_df,
     )
     held = levels > cut
     scores = {}
@@ -227,8 +221,7 @@ def main() -> None:
     print(
         f"solved model, NUTS {args.chains} x ({args.warmup} + {args.draws}), dense mass over "
         "the globals, target_accept 0.85, seed 0; grid "
-        + (str(BlockedGrid()) if args.blocked else f"8 x {args.max_failures}")
-        + ("" if args.residual_df is None else f"; Student-t residuals, {args.residual_df} df"),
+        + (str(BlockedGrid()) if args.blocked else f"8 x {args.max_failures}"),
         flush=True,
     )
     pooled: dict[str, list] = {}

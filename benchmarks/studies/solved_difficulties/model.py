@@ -112,11 +112,6 @@ def _churn_observation(churn_rate, players):
     return jnp.round(jnp.asarray(churn_rate) * players)
 
 
-def _residual(df, scale):
-    """The residuals' distribution: Normal, or Student-t with ``df`` degrees of freedom."""
-    return dist.Normal(0.0, scale) if df is None else dist.StudentT(df, 0.0, scale)
-
-
 def solved_population_model(
     features,
     observed_levels,
@@ -125,7 +120,6 @@ def solved_population_model(
     players=None,
     *,
     grid: TypeGrid = DEFAULT_GRID,
-    residual_df: float | None = None,
 ):
     """NumPyro model of per-level pass and churn rates (see the module docstring for the math).
 
@@ -144,12 +138,6 @@ def solved_population_model(
         Players who tried each observed level, shape ``(n_obs,)``, or ``None``.
     grid:
         The type grid of the mean field.
-    residual_df:
-        ``None`` for Normal residuals; a number ``nu`` for Student-t residuals with ``nu``
-        degrees of freedom and scale ``sd_d`` (a robust prior: a few outlying levels, such as
-        tutorials or spikes, no longer widen every new level's interval). The pass density is
-        then the Student-t's with the scale ``sqrt(sd_d^2 + s_l^2)``, the same first-order
-        treatment of the sampling noise.
 
     The latent sites cover the levels through the last observed one: a level's rates depend on
     it and the levels before it only, so the later ones cannot change the likelihood
@@ -183,7 +171,7 @@ def solved_population_model(
     eps = jnp.zeros(through, dtype=mean_d.dtype)
     if free.size:
         with numpyro.plate("free_level", free.size):
-            eps_free = numpyro.sample("difficulty_free", _residual(residual_df, 1.0))
+            eps_free = numpyro.sample("difficulty_free", dist.Normal(0.0, 1.0))
         given = given.at[free].set(scale * (mean_d[free] + sd_d * eps_free))
         eps = eps.at[free].set(eps_free)
     # jnp, not numpy: MCMC(jit_model_args=True) passes the data traced (the SBC benchmark).
@@ -199,7 +187,7 @@ def solved_population_model(
     sigma = pass_sampling_sd(rates["pass_rate"][at], rates["pass_rate_sq"][at], n)
     dr_dp = jnp.exp(rates["log_jacobian"][at]) / scale
     spread2 = sd_d**2 + (sigma * dr_dp) ** 2
-    log_density = _residual(residual_df, jnp.sqrt(spread2)).log_prob(resid) + jnp.log(dr_dp)
+    log_density = dist.Normal(0.0, jnp.sqrt(spread2)).log_prob(resid) + jnp.log(dr_dp)
     numpyro.factor("pass_rate_obs", jnp.sum(log_density))
     numpyro.deterministic("pass_log_density", log_density)
     eps = eps.at[at].set(resid * sd_d / spread2)  # E[r_l | globals] / sd_d
