@@ -76,9 +76,15 @@ def root_accuracy(n_draws: int = 40, seed: int = 0) -> np.ndarray:
     return np.sort(gaps)
 
 
-def fit(model, kwargs: dict, sites: list[str], args) -> str:
+def run_nuts(model, kwargs: dict, sites: list[str], args, target_accept: float = 0.8):
+    """NUTS on ``model`` (``args.chains`` x (``args.warmup`` + ``args.draws``), dense mass over
+    ``sites``, seed 0): ``(draws, extra fields, wall seconds)``, draws grouped by chain."""
     kernel = NUTS(
-        model, dense_mass=[tuple(sites)], max_tree_depth=8, init_strategy=init_to_median()
+        model,
+        dense_mass=[tuple(sites)],
+        max_tree_depth=8,
+        target_accept_prob=target_accept,
+        init_strategy=init_to_median(),
     )
     mcmc = MCMC(
         kernel,
@@ -92,7 +98,11 @@ def fit(model, kwargs: dict, sites: list[str], args) -> str:
     mcmc.run(jax.random.PRNGKey(0), extra_fields=("diverging", "num_steps"), **kwargs)
     draws = jax.device_get(mcmc.get_samples(group_by_chain=True))  # waits for the chains
     extra = jax.device_get(mcmc.get_extra_fields(group_by_chain=True))
-    wall = time.perf_counter() - start
+    return draws, extra, time.perf_counter() - start
+
+
+def fit(model, kwargs: dict, sites: list[str], args) -> str:
+    draws, extra, wall = run_nuts(model, kwargs, sites, args)
     stats = summary({k: np.asarray(draws[k]) for k in sites})
     rhat = max(float(np.max(stats[k]["r_hat"])) for k in sites)
     ess = {k: float(np.min(stats[k]["n_eff"])) for k in sites}

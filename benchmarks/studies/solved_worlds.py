@@ -24,7 +24,6 @@ import argparse
 import json
 import os
 import sys
-import time
 import warnings
 from pathlib import Path
 
@@ -36,18 +35,17 @@ import arviz as az
 import jax
 import jax.numpy as jnp
 import numpy as np
-from numpyro.infer import MCMC, NUTS, init_to_median
+from bench_solved_difficulties import SOLVED_GLOBALS, run_nuts
 from solved_difficulties.blocked import BlockedGrid
-from solved_difficulties.cascade import solve_cascade
+from solved_difficulties.cascade import mean_field_rates
 from solved_difficulties.model import solved_population_model
 
-from sbi_churn.population.bayes_model import GLOBAL_SITES, population_params, skill_scale
+from sbi_churn.population.bayes_model import population_params, skill_scale
 from sbi_churn.population.typegrid import DEFAULT_GRID, TypeGrid
 from sbi_churn.predictors.base import check_fit_inputs
 from sbi_churn.predictors.bayesian import _covariates
 from sbi_churn.predictors.design import ReleasedDesign
 
-SOLVED_GLOBALS = [s for s in GLOBAL_SITES if s != "pass_precision"]
 RESULTS = Path(__file__).resolve().parents[1] / "results" / "bench_worlds"
 
 
@@ -95,10 +93,8 @@ def forecast(draws: dict, x: np.ndarray, players, grid, rng) -> dict:
     through = draws["solved_difficulty"].shape[1]
     d[:, :through] = draws["solved_difficulty"]  # solved where observed, sampled elsewhere
     population = population_params(draws)._replace(temperature=np.ones(n_draws))
-    # the model's own mean field on the model's grid: every difficulty given, none solved
-    none = np.zeros(n_levels, dtype=bool)
-    half = jnp.full(n_levels, 0.5, jnp.float32)
-    rates = jax.jit(jax.vmap(lambda dd, p: solve_cascade(half, none, dd, p, grid)))(
+    # the model's own mean field on the model's grid
+    rates = jax.vmap(lambda dd, p: mean_field_rates(dd, p, grid))(
         jnp.asarray(d, jnp.float32), jax.tree.map(jnp.asarray, population)
     )
     pass_mean = np.asarray(rates["pass_rate"], dtype=float)
@@ -127,26 +123,9 @@ def run_world(name: str, args: argparse.Namespace) -> dict:
         "players": fitted["players"].to_numpy(dtype=float),
         "grid": grid,
     }
-    kernel = NUTS(
-        solved_population_model,
-        dense_mass=[tuple(SOLVED_GLOBALS)],
-        max_tree_depth=8,
-        target_accept_prob=0.85,
-        init_strategy=init_to_median(),
+    samples, extra, wall = run_nuts(
+        solved_population_model, kwargs, SOLVED_GLOBALS, args, target_accept=0.85
     )
-    mcmc = MCMC(
-        kernel,
-        num_warmup=args.warmup,
-        num_samples=args.draws,
-        num_chains=args.chains,
-        chain_method="parallel",
-        progress_bar=False,
-    )
-    start = time.perf_counter()
-    mcmc.run(jax.random.PRNGKey(0), extra_fields=("diverging", "num_steps"), **kwargs)
-    samples = jax.device_get(mcmc.get_samples(group_by_chain=True))
-    extra = jax.device_get(mcmc.get_extra_fields(group_by_chain=True))
-    wall = time.perf_counter() - start
     posterior = az.from_dict(posterior={k: np.asarray(samples[k]) for k in SOLVED_GLOBALS})
     rhat = float(max(np.nanmax(v.values) for v in az.rhat(posterior).data_vars.values()))
     bulk = {k: float(np.min(v.values)) for k, v in az.ess(posterior).data_vars.items()}

@@ -56,13 +56,21 @@ from sbi_churn.population.typegrid import (
     persistence_pmf,
 )
 
-__all__ = ["CHORD_STEPS", "NEWTON_STEPS", "cascade_terms", "solve_cascade", "solve_difficulties"]
+__all__ = [
+    "CHORD_STEPS",
+    "NEWTON_STEPS",
+    "cascade_terms",
+    "mean_field_rates",
+    "solve_cascade",
+    "solve_difficulties",
+]
 
 NEWTON_STEPS = 2
 """Full Newton steps from the first guess; the study checks the root's accuracy."""
 CHORD_STEPS = 2
 """Then steps with the last full step's Jacobian (a forward pass each, no derivatives)."""
 _MAX_STEP = 2.0  # clip on one Newton step per level, in difficulty units
+_GUESS_POINTS = 64  # difficulties in the first guess's table
 
 
 def _attempt_axis(grid) -> tuple[np.ndarray, np.ndarray]:
@@ -126,6 +134,25 @@ def _weights(log_pass, params: PopulationParams, grid: TypeGrid):
     )
     log_w = log_w0[:, :, None] + log_surv
     return jax.nn.softmax(log_w, axis=(0, 1))
+
+
+def _churn(p_fail_out, params: PopulationParams):
+    """``churn_l = F_l + (1 - F_l) alpha / (alpha + beta + l - 1)`` (``typegrid``'s docstring)."""
+    alpha, beta = boredom_params(params.boredom_mean, params.boredom_concentration)
+    boredom = alpha / (alpha + beta + jnp.arange(p_fail_out.shape[0], dtype=p_fail_out.dtype))
+    return p_fail_out + (1.0 - p_fail_out) * boredom
+
+
+@partial(jax.jit, static_argnames="grid")
+def mean_field_rates(d, params: PopulationParams, grid: TypeGrid = DEFAULT_GRID) -> dict:
+    """``pass_rate`` and ``churn_rate`` ``(L,)`` of difficulties ``d``, nothing solved: the
+    forward mean field on this module's layout and either kind of grid."""
+    h, _, log_pass, q = _per_type(d, params, grid)
+    w = _weights(log_pass, params, grid)
+    return {
+        "pass_rate": jnp.sum(w * h, axis=(0, 1)),
+        "churn_rate": _churn(jnp.sum(w * q, axis=(0, 1)), params),
+    }
 
 
 def cascade_terms(d, params: PopulationParams, grid: TypeGrid = DEFAULT_GRID) -> dict:
@@ -197,9 +224,6 @@ def _first_guess(params, target_logit, grid):
     return jnp.interp(-target_logit, -_logit(f), table)
 
 
-_GUESS_POINTS = 64
-
-
 def _solve(params, target_logit, given, observed, grid):
     d = jnp.where(observed, _first_guess(params, target_logit, grid), given)
     for step_index in range(NEWTON_STEPS + CHORD_STEPS):
@@ -265,13 +289,11 @@ def solve_cascade(
         params, _logit(target), jnp.asarray(difficulty, dtype=dtype), observed, grid
     )
     terms = cascade_terms(d, params, grid)
-    alpha, beta = boredom_params(params.boredom_mean, params.boredom_concentration)
-    boredom = alpha / (alpha + beta + jnp.arange(d.shape[0], dtype=dtype))
     return {
         "difficulty": d,
         "pass_rate": terms["pass_rate"],
         "pass_rate_sq": terms["pass_rate_sq"],
         "p_fail_out": terms["p_fail_out"],
         "log_jacobian": jnp.where(observed, -jnp.log(jnp.maximum(-terms["slope"], 1e-30)), 0.0),
-        "churn_rate": terms["p_fail_out"] + (1.0 - terms["p_fail_out"]) * boredom,
+        "churn_rate": _churn(terms["p_fail_out"], params),
     }
