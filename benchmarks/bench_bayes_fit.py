@@ -1,15 +1,19 @@
 """Benchmark: the Bayesian population fit against a naive per-level ``lax.scan`` version.
 
-Both fit the same Human table simulated from the model (168 levels, 3 features, players),
-the same priors and the same type grid. They differ in what the speed targets are about:
+Both fit the same Human table simulated from the model (168 levels, 3 features, players, every
+level observed), the same priors and the same type grid (the default: 8 skills x 400 attempts
+in 42 entries). They differ in what the speed targets are about:
 
-* ours: survivor shares by sums over earlier levels as one matrix product (no scan), difficulty
-  in marginal units, centred where observed, dense mass matrix, chains in parallel on host
-  devices, 4 chains x (1000 warm-up + 1000 draws) by default;
-* naive: a ``lax.scan`` over levels carrying the type shares, centred difficulty
-  ``d_l ~ Normal(c (a + x_l . beta), c sd_d)`` in per-player units (every level, observed or
-  not, as a first model would), diagonal mass, NumPyro's default initialisation, run at a
-  reduced budget (``--naive-warmup/--naive-samples``, 2 chains) and compared per effective
+* ours: survivor shares by sums over earlier levels as one matrix product (no scan), each
+  observed level's difficulty solved from its pass rate and its residual integrated out (so
+  NUTS moves in the global parameters alone), difficulty in marginal units, dense mass matrix,
+  chains in parallel on host devices, 4 chains x (1000 warm-up + 1000 draws) by default;
+* naive: the same generative story written as a first model would: a ``lax.scan`` over levels
+  carrying the type shares, every level's difficulty sampled, centred, in per-player units
+  (``d_l ~ Normal(c (a + x_l . beta), c sd_d)``), the observed pass rate
+  ``Normal(pass_l, sigma_l)`` with its sampling sd (of which ours is the residual-integrated
+  form, to first order in ``sigma_l``), diagonal mass, NumPyro's default initialisation, run at
+  a reduced budget (``--naive-warmup/--naive-samples``, 2 chains) and compared per effective
   sample: CPU seconds per bulk-ESS of the worst global parameter, measured in the same process.
 
 Also times one log-density gradient of each, and the player-by-player simulation (95 266
@@ -21,7 +25,7 @@ output also goes to ``benchmarks/results/bench_bayes_fit.txt`` (``--out``).
     python benchmarks/bench_bayes_fit.py            # full run (tens of minutes when loaded)
     python benchmarks/bench_bayes_fit.py --quick    # small budgets, to check it runs
     python benchmarks/bench_bayes_fit.py --skip-naive --target-accept 0.95 \
-        --residual-centre pilot --data-seed 7       # the fit of choice, on other data
+        --data-seed 7                               # the fit of choice, on other data
 """
 
 from __future__ import annotations
@@ -45,64 +49,67 @@ from sbi_churn.population.bayes_model import (
     GLOBAL_SITES,
     POPULATION_SITES,
     TRUE_PARAMS,
+    churn_distribution,
+    churn_observation,
+    pass_sampling_sd,
     population_model,
     population_params,
+    sample_population,
     simulate_dataset,
+    skill_scale,
 )
 from sbi_churn.population.player_sim import simulate_players
-from sbi_churn.population.typegrid import (
-    DEFAULT_GRID,
-    boredom_params,
-    persistence_pmf,
-)
+from sbi_churn.population.typegrid import DEFAULT_GRID, boredom_params
 from sbi_churn.predictors.bayesian import BayesianPopulationPredictor
 
 RESULT = Path(__file__).parent / "results" / "bench_bayes_fit.txt"
 
 
 def naive_model(features, pass_rate, churn_rate, players, grid=DEFAULT_GRID):
-    """The same model written the plain way: centred difficulty, a scan over levels."""
+    """The same model written the plain way: every difficulty sampled, a scan over levels."""
     n_levels, n_features = features.shape
     a = numpyro.sample("difficulty_intercept", dist.Normal(0.0, 2.0))
-    coef = numpyro.sample("difficulty_coef", dist.Normal(0.0, 1.0).expand([n_features]).to_event(1))
+    coef = numpyro.sample(
+        "difficulty_coef",
+        dist.Normal(0.0, 1.0 / np.sqrt(n_features)).expand([n_features]).to_event(1),
+    )
     sd_d = numpyro.sample("difficulty_sd", dist.HalfNormal(1.0))
     skill_sd = numpyro.sample("skill_sd", dist.LogNormal(0.0, 0.5))
-    scale = jnp.sqrt(1.0 + jnp.pi * skill_sd**2 / 8.0)
+    scale = skill_scale(skill_sd)
     with numpyro.plate("level", n_levels):
         d = numpyro.sample("difficulty", dist.Normal(scale * (a + features @ coef), scale * sd_d))
-    g = scale * numpyro.sample("learning_rate", dist.LogNormal(np.log(0.1), 1.0))
-    med = numpyro.sample("persistence_median", dist.LogNormal(np.log(5.0), 1.0))
-    psd = numpyro.sample("persistence_sd", dist.LogNormal(np.log(0.8), 0.5))
-    bm = numpyro.sample("boredom_mean", dist.Beta(1.0, 30.0))
-    bc = numpyro.sample("boredom_concentration", dist.LogNormal(np.log(20.0), 1.5))
+    population = sample_population(skill_sd)  # learning already in per-player units
+    kc = numpyro.sample("churn_precision", dist.LogNormal(np.log(300.0), 1.5))
     z, w = grid.skill_nodes()
     skill = skill_sd * jnp.asarray(z)
-    k = jnp.arange(grid.n_attempts, dtype=jnp.float32)
-    w0 = jnp.asarray(w)[:, None] * persistence_pmf(med, psd, grid.max_failures)[None, :]
-    alpha, beta = boredom_params(bm, bc)
+    size, middle = (jnp.asarray(v, dtype=jnp.float32) for v in grid.block_sizes_and_middles())
+    persistence = grid.persistence(population.persistence_median, population.persistence_sd)
+    w0 = jnp.asarray(w)[:, None] * persistence[None, :]
+    alpha, beta = boredom_params(population.boredom_mean, population.boredom_concentration)
 
     def step(shares, inputs):
+        # Types (skill node, attempt-axis entry); an entry stands for a block of attempts at
+        # its middle attempt's pass probability (sbi_churn/population/typegrid.py).
         d_l, l = inputs
-        p = jax.nn.sigmoid(skill[:, None] + g * k[None, :] - d_l)
-        q = jnp.cumprod(1.0 - p, axis=-1)
-        first = p * jnp.concatenate([jnp.ones_like(q[:, :1]), q[:, :-1]], axis=-1)
-        inv = jnp.cumsum(first / (k + 1.0), axis=-1)
+        logit = skill[:, None] + population.learning_rate * (middle[None, :] - 1.0) - d_l
+        q = jnp.exp(jnp.cumsum(-jax.nn.softplus(logit) * size, axis=-1))
+        passed_at = jnp.concatenate([jnp.ones_like(q[:, :1]), q[:, :-1]], axis=-1) - q
+        inv = jnp.cumsum(passed_at / middle, axis=-1)
+        inv_sq = jnp.cumsum(passed_at / middle**2, axis=-1)
         w_l = shares / shares.sum()
         fail = jnp.sum(w_l * q)
         churn = fail + (1.0 - fail) * alpha / (alpha + beta + l)
-        return w_l * (1.0 - q), (jnp.sum(w_l * inv), churn)
+        return w_l * (1.0 - q), (jnp.sum(w_l * inv), jnp.sum(w_l * inv_sq), churn)
 
-    _, (mu_p, mu_c) = jax.lax.scan(step, w0, (d, jnp.arange(n_levels, dtype=jnp.float32)))
-    mu_p, mu_c = jnp.clip(mu_p, 1e-6, 1 - 1e-6), jnp.clip(mu_c, 1e-6, 1 - 1e-6)
-    kp = numpyro.sample("pass_precision", dist.LogNormal(np.log(100.0), 1.5))
-    kc = numpyro.sample("churn_precision", dist.LogNormal(np.log(300.0), 1.5))
-    phi = 1.0 / (1.0 / players + (players - 1.0) / (players * (kp + 1.0))) - 1.0
+    levels = jnp.arange(n_levels, dtype=jnp.float32)
+    _, (mu_p, mu_sq, mu_c) = jax.lax.scan(step, w0, (d, levels))
+    sigma = pass_sampling_sd(mu_p, mu_sq, players)
     with numpyro.plate("observed_level", n_levels):
-        numpyro.sample("pass_rate_obs", dist.Beta(mu_p * phi, (1 - mu_p) * phi), obs=pass_rate)
+        numpyro.sample("pass_rate_obs", dist.Normal(mu_p, sigma), obs=pass_rate)
         numpyro.sample(
             "churn_rate_obs",
-            dist.BetaBinomial(mu_c * kc, (1 - mu_c) * kc, total_count=players),
-            obs=jnp.round(churn_rate * players),
+            churn_distribution(mu_c, kc, players),
+            obs=churn_observation(churn_rate, players),
         )
 
 
@@ -187,12 +194,6 @@ def main() -> None:
     parser.add_argument(
         "--target-accept", type=float, default=0.85, help="NUTS target acceptance of ours"
     )
-    parser.add_argument(
-        "--residual-centre",
-        choices=["pilot"],
-        default=None,
-        help="sample ours with pilot-centred residuals (BayesianPopulationPredictor)",
-    )
     parser.add_argument("--out", default=str(RESULT), help="file for the output ('' for none)")
     parser.add_argument(
         "--gradient-only",
@@ -232,9 +233,9 @@ def main() -> None:
     ours_grad = gradient_seconds(population_model, (x, None, pass_rate, churn_rate, n), {})
     naive_grad = gradient_seconds(naive_model, (jnp.asarray(x), pass_rate, churn_rate, n), {})
     say(
-        f"log-density gradient, default grid {DEFAULT_GRID}: ours {ours_grad * 1e3:.2f} ms "
-        f"CPU, naive scan {naive_grad * 1e3:.2f} ms CPU ({naive_grad / ours_grad:.1f}x), "
-        f"{_load()}"
+        f"log-density gradient, default grid {DEFAULT_GRID.describe()}: ours "
+        f"{ours_grad * 1e3:.2f} ms CPU, naive scan {naive_grad * 1e3:.2f} ms CPU "
+        f"({naive_grad / ours_grad:.1f}x), {_load()}"
     )
     if args.gradient_only:
         return
@@ -244,10 +245,8 @@ def main() -> None:
         num_warmup=args.warmup,
         num_samples=args.samples,
         target_accept=args.target_accept,
-        residual_centre=args.residual_centre,
     )
-    coordinates = "pilot-centred" if args.residual_centre else "data-scaled"
-    say(f"ours: start, target_accept {args.target_accept}, {coordinates} residuals, {_load()}")
+    say(f"ours: start, target_accept {args.target_accept}, {_load()}")
     start, cpu = time.perf_counter(), _cpu()
     model.fit(features, human)
     ours_wall, ours_cpu = time.perf_counter() - start, _cpu() - cpu
@@ -287,7 +286,7 @@ def main() -> None:
         naive_wall, naive_cpu = time.perf_counter() - start, _cpu() - cpu
         naive = _worst(mcmc)
         say(
-            f"naive scan + centred (reduced budget): 2 chains x ({args.naive_warmup} + "
+            f"naive scan, sampled difficulties (reduced budget): 2 chains x ({args.naive_warmup} + "
             f"{args.naive_samples}): {naive_wall:.1f} s wall, {naive_cpu:.1f} s CPU, {_load()}"
         )
         say(f"  {_sampler_line(mcmc)}")

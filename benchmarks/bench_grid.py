@@ -1,11 +1,12 @@
 """How far the mean-field rates move when the type grid is coarsened, and what each grid costs.
 
-For persistence medians of 5, 15 and 44 failures (44 is the bundled forecast's posterior median),
-168 levels of difficulties drawn once, it prints the largest error of the pass rate and the
-largest relative error of the churn rate of each grid against a fine one (32 skill nodes x 80
-failures), and the cost of one gradient of the population model's log density on the bundled
-forecast's data (134 levels with telemetry, F3P features) relative to the default grid, in the
-same process.
+For persistence medians of 5, 15, 44 and 150 failures (44 is the bundled forecast's posterior
+median), 168 levels of difficulties drawn once, it prints the largest error of the pass rate and
+the largest relative error of the churn rate of each grid (the skill nodes, and the attempt axis:
+``8 x 41 exact`` is the former default, 8 nodes x 41 attempts one by one) against a fine one
+(32 skill nodes x 400 attempts, exact), and the cost of one gradient of the population model's
+log density on the bundled forecast's data (134 levels with telemetry, F3P features) relative to
+the default grid, in the same process.
 
     python benchmarks/bench_grid.py            # results: benchmarks/results/bench_grid.txt
 """
@@ -26,8 +27,8 @@ from sbi_churn.population.typegrid import DEFAULT_GRID, PopulationParams, TypeGr
 from sbi_churn.predictors.design import ReleasedDesign
 from sbi_churn.virtual_humans import BUNDLED_DIR
 
-GRIDS = [TypeGrid(12, 30), TypeGrid(8, 30), TypeGrid(8, 40), TypeGrid(12, 40), TypeGrid(16, 40)]
-FINE = TypeGrid(32, 80)
+GRIDS = [TypeGrid(8, 40, exact_attempts=41), TypeGrid(6, 399), DEFAULT_GRID, TypeGrid(12, 399)]
+FINE = TypeGrid(32, 399, exact_attempts=400)
 
 
 def rate_errors(grid: TypeGrid, d: np.ndarray, persistence: float) -> tuple[float, float]:
@@ -74,16 +75,15 @@ def main() -> None:
     gradient_ms(kwargs, DEFAULT_GRID)  # warm up before timing anything
     cost = {grid: gradient_ms(kwargs, grid) for grid in GRIDS}
     base = cost[DEFAULT_GRID]
-    print(
-        f"default grid {DEFAULT_GRID.n_skill} x {DEFAULT_GRID.max_failures}: "
-        f"{base:.1f} ms a gradient"
-    )
-    print("grid      persistence  pass max err  churn max rel err  gradient / default")
+    print(f"default grid {DEFAULT_GRID.describe()}: {base:.1f} ms a gradient")
+    print("grid                persistence  pass max err  churn max rel err  gradient / default")
     for grid in GRIDS:
-        for persistence in (5.0, 15.0, 44.0):
+        exact = "exact" if grid.exact_attempts > grid.max_failures else "blocked"
+        name = f"{grid.n_skill} x {grid.n_attempts} {exact}"
+        for persistence in (5.0, 15.0, 44.0, 150.0):
             pass_err, churn_err = rate_errors(grid, d, persistence)
             print(
-                f"{grid.n_skill:>2} x {grid.max_failures:<3}  {persistence:>11.0f}  "
+                f"{name:<18}  {persistence:>11.0f}  "
                 f"{pass_err:>12.4f}  {churn_err:>17.3f}  {cost[grid] / base:>18.2f}"
             )
 

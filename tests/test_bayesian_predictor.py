@@ -109,10 +109,12 @@ def test_global_parameters_are_recovered_within_90_percent_intervals(fitted):
     assert len(misses) <= allowed, f"missed {misses}"
 
 
-def test_difficulty_is_the_regression_plus_its_scaled_residual_at_every_level(fitted):
-    # Observed levels are sampled centred and held-out ones non-centred; both must give
-    # d_l = c (a + x_l . beta + sd_d eps_l) with the recorded eps.
-    model, features, _, _ = fitted
+def test_observed_difficulties_are_solved_and_the_others_are_regression_plus_residual(fitted):
+    # Levels without telemetry are sampled non-centred: d_l = c (a + x_l . beta + sd_d eps_l)
+    # exactly. A level with telemetry has no sampled residual: its difficulty is the one whose
+    # mean-field pass rate is the observed one, in every draw, and its recorded eps is the
+    # residual's posterior mean given the globals (shrunk by the sampling noise, a hair here).
+    model, features, human, _ = fitted
     s = model.samples_
     x = model._standardise(features.drop(columns="level").to_numpy(dtype=float))
     scale = skill_scale(s["skill_sd"])[:, None]
@@ -121,9 +123,15 @@ def test_difficulty_is_the_regression_plus_its_scaled_residual_at_every_level(fi
         + s["difficulty_coef"] @ x.T
         + s["difficulty_sd"][:, None] * s["difficulty_eps"]
     )
-    np.testing.assert_allclose(rebuilt, s["difficulty"], rtol=1e-4, atol=1e-4)
-    assert {"difficulty_scaled", "difficulty_free"} <= set(s)
+    free = np.asarray(HELD_OUT) - 1
+    observed = np.setdiff1d(np.arange(N_LEVELS), free)
+    np.testing.assert_allclose(rebuilt[:, free], s["difficulty"][:, free], rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(rebuilt[:, observed], s["difficulty"][:, observed], atol=0.02)
+    telemetry = human.set_index("level").pass_rate.to_numpy()[observed]
+    latent = s["pass_rate_latent"][:, observed]
+    np.testing.assert_allclose(latent, np.broadcast_to(telemetry, latent.shape), atol=2e-4)
     assert s["difficulty_free"].shape[1] == len(HELD_OUT)
+    assert not {"difficulty_scaled", "pass_precision"} & set(s)
 
 
 def test_latent_rates_cover_the_levels_after_the_last_observed_one(fitted):
@@ -213,6 +221,7 @@ def test_log_likelihood_from_stored_rates_equals_numpyro_rerunning_the_model(fit
     expected = numpyro.infer.log_likelihood(
         population_model, few, batch_ndims=2, **model.model_kwargs_
     )
+    assert set(expected) == {"pass_rate_obs", "churn_rate_obs"}
     ours = model.log_likelihood()
     # float32: the Beta-binomial's log-gamma terms of n ~ 10^5 players are ~10^6, where float32
     # resolves 1/16; their differences cancel to ~1e-3, and their rounding stays within that.
@@ -308,22 +317,18 @@ def test_sampler_settings_reach_the_predictor_whole_and_bad_ones_are_named():
     from sbi_churn.population.typegrid import TypeGrid
     from sbi_churn.predictors.settings import SamplerSettings
 
-    sampler = SamplerSettings(chains=2, warmup=30, draws=20, seed=3, residual_centre="pilot")
+    sampler = SamplerSettings(chains=2, warmup=30, draws=20, seed=3)
     model = BayesianPopulationPredictor.from_settings(sampler, TypeGrid(6, 12), position_trend=True)
     params = model.get_params()
     assert (params["num_chains"], params["num_warmup"], params["num_samples"]) == (2, 30, 20)
-    assert (params["seed"], params["residual_centre"], params["position_trend"]) == (
-        3,
-        "pilot",
-        True,
-    )
-    assert (params["n_skill"], params["max_failures"]) == (6, 12)
+    assert (params["seed"], params["position_trend"]) == (3, True)
+    assert (params["n_skill"], params["max_failures"], params["exact_attempts"]) == (6, 12, 24)
     assert "2 chains x (30 warm-up + 20 draws), seed 3" in sampler.describe()
     assert sampler.replace(seed=9).seed == 9
     for bad, name in (
         ({"chains": 0}, "chains"),
         ({"target_accept": 1.0}, "target_accept"),
-        ({"scale_precision": -1}, "scale_precision"),
+        ({"max_tree_depth": 0}, "max_tree_depth"),
         ({"seed": 1.5}, "seed"),
     ):
         with pytest.raises(SbiChurnError, match=name):

@@ -124,21 +124,6 @@ def test_predict_takes_exactly_one_of_features_and_runs(tmp_path):
     assert no_agent.exit_code != 0 and "--runs needs --agent and --set" in no_agent.output
 
 
-def test_fit_with_pilot_centred_residuals_stores_the_centre_it_used(fitted, tmp_path):
-    import json
-
-    root, _, _ = fitted
-    args = ["fit", "--features", str(root / "features.csv"), "--human", str(root / "human.csv")]
-    args += ["--out", str(tmp_path / "fit"), "--chains", "1", "--warmup", "20", "--draws", "20"]
-    args += ["--grid-skill", "4", "--grid-failures", "6", "--residual-centre", "pilot"]
-    result = CliRunner().invoke(main, args)
-    assert result.exit_code == 0, result.output
-    params = json.loads((tmp_path / "fit" / "model.json").read_text())["params"]
-    assert len(params["residual_centre"]["residual"]) == N_TELEMETRY
-    assert params["scale_precision"] is None
-    assert "observed residuals pilot-centred" in (tmp_path / "fit" / "report.md").read_text()
-
-
 def test_predict_reviews_the_levels_without_telemetry_and_writes_an_html_report(fitted):
     root, features, _ = fitted
     from sbi_churn.tables.io import write_table

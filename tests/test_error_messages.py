@@ -229,20 +229,3 @@ def test_predict_from_a_folder_that_is_not_a_fit_says_where_fits_come_from(tmp_p
         ]
     )
     assert "not a stored model (model.json, " in line and "sbi-churn fit" in line
-
-
-@pytest.mark.parametrize("bad", ["-3", "0", "inf", "auto"])
-def test_a_bad_scale_precision_is_refused_before_any_fit(bad):
-    result = CliRunner().invoke(main, ["forecast", "--scale-precision", bad, "--out", "x"])
-    assert result.exit_code == 2
-    assert f"Invalid value for '--scale-precision': '{bad}' is neither a positive number" in (
-        result.output
-    )
-
-
-def test_an_unknown_residual_centre_is_refused_before_any_fit():
-    result = CliRunner().invoke(main, ["forecast", "--residual-centre", "mode", "--out", "x"])
-    assert result.exit_code == 2
-    assert "Invalid value for '--residual-centre': 'mode' is not one of 'none', 'pilot'" in (
-        result.output
-    )

@@ -17,6 +17,9 @@ from sbi_churn.population.typegrid import (
 
 N_PLAYERS = 100_000
 N_LEVELS = 50
+# An exact attempt axis (every block one attempt): the player-by-player simulation checks the
+# algebra and the quadrature; the blocked default is checked against a long exact axis below.
+EXACT = TypeGrid(n_skill=8, max_failures=40, exact_attempts=41)
 
 # Several corners of the parameter space: a forgiving ladder, an impatient population with
 # strong boredom heterogeneity, and a persistent, fast-learning one on hard levels.
@@ -31,7 +34,7 @@ def _ladder(seed: int, shift: float, spread: float) -> np.ndarray:
     return shift + spread * np.random.default_rng(seed).normal(size=N_LEVELS)
 
 
-def _mean_field(difficulty, params, grid=DEFAULT_GRID):
+def _mean_field(difficulty, params, grid=EXACT):
     return {k: np.asarray(v, dtype=float) for k, v in level_rates(difficulty, params, grid).items()}
 
 
@@ -41,7 +44,7 @@ def test_mean_field_rates_equal_player_simulation_within_4_mc_standard_errors(na
     params, shift, spread = SETTINGS[name]
     difficulty = _ladder(len(name), shift, spread)
     exact = _mean_field(difficulty, params)
-    sim = simulate_players(difficulty, params, N_PLAYERS, skill=skill, seed=7)
+    sim = simulate_players(difficulty, params, N_PLAYERS, grid=EXACT, skill=skill, seed=7)
     assert sim.tried[-1] > 1000, "the ladder must keep enough players to test every level"
     # The rates are computed from the survivors the simulation itself produced, so the
     # per-level standard errors are those of a mean over sim.tried[l] players.
@@ -57,6 +60,32 @@ def test_mean_field_rates_equal_player_simulation_within_4_mc_standard_errors(na
     # through its binomial standard error at the last level.
     r, n0 = exact["retention"][-1], sim.tried[0]
     assert abs(sim.retention[-1] - r) < 4 * np.sqrt(r * (1 - r) / n0)
+
+
+@pytest.mark.parametrize("median", [5.0, 44.0, 150.0])
+def test_the_blocked_attempt_axis_is_within_2_percent_of_an_exact_400_attempt_axis(median):
+    # The default grid's 42 entries stand for 400 attempts; what that costs in accuracy, at
+    # persistence far beyond the exact part (24 attempts) too.
+    params = PopulationParams(1.0, 0.1, median, 0.8, 0.02, 40.0)
+    d = np.linspace(-1.0, 2.0, 120) + np.random.default_rng(1).normal(0.0, 0.9, 120)
+    exact = _mean_field(d, params, TypeGrid(8, 399, exact_attempts=400))
+    blocked = _mean_field(d, params, DEFAULT_GRID)
+    assert DEFAULT_GRID.n_entries < 50
+    np.testing.assert_allclose(blocked["pass_rate"], exact["pass_rate"], atol=5e-4)
+    np.testing.assert_allclose(blocked["churn_rate"], exact["churn_rate"], rtol=0.02)
+
+
+def test_blocked_persistence_keeps_the_mass_and_the_mean_attempts_allowed():
+    grid = TypeGrid(8, 199, exact_attempts=10)
+    mass = np.asarray(grid.persistence(30.0, 1.0), dtype=float)
+    pmf = np.asarray(persistence_pmf(30.0, 1.0, 199), dtype=float)
+    assert mass.shape == (grid.n_entries,) and grid.attempt_edges()[-1] == 200
+    assert mass.sum() == pytest.approx(1.0, abs=1e-6)
+    allowed = np.arange(1, 201)
+    assert mass @ grid.attempt_edges() == pytest.approx(pmf @ allowed, rel=1e-5)
+    # An axis whose exact part covers every attempt is the per-attempt grid itself.
+    full = TypeGrid(8, 30, exact_attempts=31)
+    np.testing.assert_array_equal(full.edge_split(), np.eye(31))
 
 
 def test_persistence_pmf_is_a_distribution_with_the_requested_median():

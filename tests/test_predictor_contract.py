@@ -144,10 +144,7 @@ def test_a_stored_bayesian_fit_loads_to_the_same_predictions(data, fitted, tmp_p
 
     predictor = fitted("bayesian")
     loaded = load_model(save_model(predictor, tmp_path / "model"))
-    # A stored fit keeps the kappa_0 its fit used (None stands for the default) as a number.
-    assert loaded.scale_precision_ == predictor.scale_precision_
-    same = {k: v for k, v in predictor.get_params().items() if k != "scale_precision"}
-    assert {k: loaded.get_params()[k] for k in same} == same
+    assert loaded.get_params() == predictor.get_params()
     pd.testing.assert_frame_equal(loaded.predict(data[0]), predictor.predict(data[0]))
     for rate, values in predictor.predict_draws(data[0]).items():
         np.testing.assert_array_equal(loaded.predict_draws(data[0])[rate], values)

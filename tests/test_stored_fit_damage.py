@@ -104,7 +104,7 @@ def test_predict_names_an_unknown_format(fit_copy, tmp_path):
     meta = json.loads((fit / "model.json").read_text())
     (fit / "model.json").write_text(json.dumps({**meta, "format": 99}))
     line = predict_error(root, fit, tmp_path)
-    assert "model.json: format 99 is not one this sbi-churn reads (1, 2)" in line
+    assert "model.json: format 99 is not one this sbi-churn reads (3)" in line
 
 
 @pytest.mark.parametrize("key", ["format", "class", "params", "posterior_sha256"])
@@ -116,17 +116,16 @@ def test_predict_names_a_missing_key(fit_copy, tmp_path, key):
     assert f"model.json: has no '{key}' key" in predict_error(root, fit, tmp_path)
 
 
-def test_a_format_1_folder_still_loads_without_the_checksum(fit_copy, stored):
-    from sbi_churn.inference.model_store import load_model
-
+@pytest.mark.parametrize("version", [1, 2])
+def test_a_fit_of_the_earlier_model_is_refused_with_a_line_that_says_refit(
+    fit_copy, tmp_path, version
+):
     root, fit = fit_copy
     meta = json.loads((fit / "model.json").read_text())
-    del meta["posterior_sha256"]
-    (fit / "model.json").write_text(json.dumps({**meta, "format": 1}))
-    features = pd.read_csv(root / "features.csv")
-    old = load_model(fit).predict(features)
-    new = load_model(stored[1]).predict(features)
-    pd.testing.assert_frame_equal(old, new)
+    (fit / "model.json").write_text(json.dumps({**meta, "format": version}))
+    line = predict_error(root, fit, tmp_path)
+    assert f"model.json: format {version} holds a fit of an earlier population model" in line
+    assert "refit with this version" in line
 
 
 # --- damaged posterior.nc -------------------------------------------------------------------
@@ -146,7 +145,7 @@ def test_predict_names_a_truncated_posterior_by_its_checksum(fit_copy, tmp_path)
 def test_predict_names_an_unreadable_posterior(fit_copy, tmp_path):
     root, fit = fit_copy
     truncate(fit / "posterior.nc")
-    # The checksum agreeing (or absent, format 1), the file itself is read and found damaged.
+    # The checksum agreeing, the file itself is read and found damaged.
     meta = json.loads((fit / "model.json").read_text())
     meta["posterior_sha256"] = hashlib.sha256((fit / "posterior.nc").read_bytes()).hexdigest()
     (fit / "model.json").write_text(json.dumps(meta))

@@ -2,9 +2,10 @@
 on the same population model and data.
 
 The model is the package's ``population_model`` with the arguments the Bayesian predictor
-builds for a world's forecast fit (position trend on, F3P features, the residual coordinates of
-``--centres``); the worlds are those of ``benchmarks/bench_worlds.py`` (``bundled``,
-``model``, ``misspecified-<seed>``).
+builds for a world's forecast fit (position trend on, F3P features; the observed levels'
+difficulties solved from their pass rates, so the samplers move in the global parameters and
+the residuals of the levels without telemetry); the worlds are those of
+``benchmarks/bench_worlds.py`` (``bundled``, ``model``, ``misspecified-<seed>``).
 Every sampler gets the same log density: NumPyro's potential on the unconstrained space, which
 nutpie calls through one jitted ``value_and_grad``. The figure is the min bulk ESS over the
 global sites per wall second, warm-up and compilation included; beside it max R-hat, min bulk
@@ -19,7 +20,6 @@ for Python 3.11) before running its rows; ``--samplers numpyro`` runs without it
 from __future__ import annotations
 
 import argparse
-import itertools
 import sys
 import time
 from pathlib import Path
@@ -41,13 +41,13 @@ from sbi_churn.population.bayes_model import GLOBAL_SITES, population_model  # n
 from sbi_churn.predictors.bayesian import BayesianPopulationPredictor  # noqa: E402
 
 
-def prepared(name: str, levels: int, players: int, data_seed: int, centre: str | None):
+def prepared(name: str, levels: int, players: int, data_seed: int):
     """The predictor of a world's forecast fit, prepared up to sampling, and the seconds the
-    preparation took (a pilot run with ``centre="pilot"``)."""
+    preparation took."""
     args = argparse.Namespace(levels=levels, players=players, data_seed=data_seed)
     features, human, cut, _ = build_world(name, args)
     human = human[human["level"] <= cut].reset_index(drop=True)
-    predictor = BayesianPopulationPredictor(position_trend=True, residual_centre=centre)
+    predictor = BayesianPopulationPredictor(position_trend=True)
     features, human = predictor._start_fit(features, human)
     start = time.perf_counter()
     predictor._prepare(features, human)
@@ -86,8 +86,7 @@ def run_numpyro(predictor, chains, warmup, draws, seed, prepare_s=0.0):
     wall = time.perf_counter() - start
     div = int(np.sum(extra["diverging"]))
     grads = int(np.sum(extra["num_steps"]))
-    centre = "default" if predictor.residual_centre is None else predictor.residual_centre
-    label = f"numpyro {centre} ({predictor.chain_method_})"
+    label = f"numpyro ({predictor.chain_method_})"
     summarise(label, global_draws(samples), wall, div, grads)
 
 
@@ -171,7 +170,6 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--worlds", default="bundled")
     parser.add_argument("--samplers", default="nutpie-lowrank,nutpie-diag,numpyro")
-    parser.add_argument("--centres", default="default", help="residual coordinates: default,pilot")
     parser.add_argument("--chains", type=int, default=4)
     parser.add_argument("--warmup", type=int, default=250)
     parser.add_argument("--draws", type=int, default=250)
@@ -182,9 +180,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     print("command: python benchmarks/studies/bench_samplers.py " + " ".join(sys.argv[1:]))
-    for world, centre in itertools.product(args.worlds.split(","), args.centres.split(",")):
-        centre = None if centre == "default" else centre
-        predictor, prepare_s = prepared(world, args.levels, args.players, args.data_seed, centre)
+    for world in args.worlds.split(","):
+        predictor, prepare_s = prepared(world, args.levels, args.players, args.data_seed)
         ndim = len(predictor.observed_levels_)
         print(
             f"world {world}: {ndim} observed levels, chains {args.chains} x "

@@ -18,29 +18,27 @@ settings skips the seeds already there (other settings are refused). The summary
 (``sbc_population.txt``) and the rank histograms (``sbc_population.png``) are rewritten from
 every row present after each run, so a partial run still leaves honest partial results.
 
-    nice -n 10 python benchmarks/studies/sbc_population.py --replications 100   # the committed run
-    python benchmarks/studies/sbc_population.py --replications 100 --scale-precision pilot \
-        --out benchmarks/results/sbc_pilot                               # committed, 29 min
+    nice -n 10 python benchmarks/studies/sbc_population.py --replications 100
     python benchmarks/studies/sbc_population.py --replications 2 --quick   # check that it runs
 
-``--scale-precision pilot`` fits each replication with ``kappa_0`` (the observed levels'
-residual scale, see :func:`~sbi_churn.population.bayes_model.population_model`) set to the
-posterior median of the pass precision from a pilot run (one chain, 100 warm-up + 50 draws, at
-``kappa_0 = 100``), as ``BayesianPopulationPredictor(scale_precision="pilot")`` does; a
-number fixes it. ``--seeds`` runs the listed seeds instead of ``1000..1000 + replications - 1``
-(to compare settings on chosen fits; use another ``--out``):
-
-    python benchmarks/studies/sbc_population.py --scale-precision pilot \
-        --seeds 1028,1072,1000,1065,1016,1001,1002,1003 --out benchmarks/results/sbc_pilot_worst
+The model is the current one: every level observed, so NUTS samples the global parameters only
+(each observed level's difficulty is solved from its pass rate). The type grid is
+``TypeGrid(--n-skill, --max-failures, --exact-attempts)``, small by default (6 skills x 13
+attempts, exact) to keep a replication cheap; simulation and fit share it. ``--seeds`` runs the
+listed seeds instead of ``1000..1000 + replications - 1`` (to look at chosen fits; use another
+``--out``). The committed ranks under ``benchmarks/results/sbc_population*`` and
+``benchmarks/results/sbc_pilot*/`` are of the model before (a learned pass precision and
+sampled residuals; their columns include ``pass_precision``): this script refuses to add rows
+to them, so a new run goes to another ``--out`` or starts over after they are moved away.
 
 The samplers run with numpyro's progress-bar loop, its bars switched off (``TQDM_DISABLE``):
 without a progress bar, numpyro 0.22's ``MCMC.run`` compiles its sampling loop anew on every
 call (``fori_collect`` passes a fresh ``jax.jit`` wrapper as a static argument, and jit wrappers
 compare by identity), which cost two 17 s compilations per replication here, and every
 compilation maps new executable memory: after ~2 400 maps a fit the process reached Linux's
-``vm.max_map_count`` (65 530) and LLVM failed with "Cannot allocate memory" (after ~51 fits
-without the pilot, ~25 with it). The progress-bar loop calls one jitted iteration, compiled
-once. Every finished replication is on disk, so an interrupted run resumes where it stopped.
+``vm.max_map_count`` (65 530) and LLVM failed with "Cannot allocate memory" after ~51 fits.
+The progress-bar loop calls one jitted iteration, compiled once. Every finished replication is
+on disk, so an interrupted run resumes where it stopped.
 """
 
 from __future__ import annotations
@@ -68,10 +66,8 @@ from numpyro.diagnostics import effective_sample_size
 from numpyro.infer import MCMC, NUTS, Predictive, init_to_median
 from scipy import stats
 
-from sbi_churn.population.bayes_model import GLOBAL_SITES, SCALE_PRECISION, population_model
-from sbi_churn.population.typegrid import TypeGrid
-from sbi_churn.predictors.bayesian import BayesianPopulationPredictor, check_scale_precision
-from sbi_churn.tables.errors import SbiChurnError
+from sbi_churn.population.bayes_model import GLOBAL_SITES, population_model
+from sbi_churn.population.typegrid import DEFAULT_GRID, TypeGrid
 
 RESULTS = Path(__file__).parents[1] / "results"
 SETTINGS = (
@@ -83,7 +79,7 @@ SETTINGS = (
     "ranks",
     "n_skill",
     "max_failures",
-    "scale_precision",
+    "exact_attempts",
 )
 
 
@@ -110,7 +106,7 @@ class Replicator:
 
     def __init__(self, args) -> None:
         self.args = args
-        grid = TypeGrid(args.n_skill, args.max_failures)
+        grid = TypeGrid(args.n_skill, args.max_failures, args.exact_attempts)
         # Every level observed; the grid bound here so the model's arguments are all arrays
         # and ``jit_model_args`` compiles the sampler once for all replications.
         self.model = partial(population_model, grid=grid)
@@ -125,19 +121,6 @@ class Replicator:
         one_chain = partial(MCMC, kernel, num_chains=1, progress_bar=True, jit_model_args=True)
         self.mcmc = one_chain(num_warmup=args.warmup, num_samples=args.samples)
         self.prior = Predictive(self.model, num_samples=1)
-        # The pilot's own compiled sampler; kappa_0 is a traced model argument of both, so
-        # neither compiles again for a new replication.
-        self.pilot = one_chain(
-            num_warmup=BayesianPopulationPredictor.PILOT_WARMUP,
-            num_samples=BayesianPopulationPredictor.PILOT_DRAWS,
-        )
-
-    def scale_precision(self, seed: int, data: tuple) -> float:
-        """``kappa_0`` for this replication: the setting, or the pilot's median."""
-        if self.args.scale_precision != "pilot":
-            return self.args.scale_precision
-        self.pilot.run(jax.random.PRNGKey(seed + 2), *data, scale_precision=SCALE_PRECISION)
-        return float(np.median(np.asarray(self.pilot.get_samples()["pass_precision"])))
 
     def __call__(self, seed: int) -> dict:
         args = self.args
@@ -146,16 +129,17 @@ class Replicator:
         players = np.full(args.levels, float(args.players))
         draw = self.prior(jax.random.PRNGKey(seed), x, None, None, None, players)
         true = flatten({k: np.asarray(v) for k, v in draw.items()}, args.features)[0]
-        # Float32 Beta draws can land on exactly 0 or 1, where the Beta density is not defined.
+        # A Normal draw of the pass rate can leave (0, 1), where no difficulty gives it.
         pass_rate = np.clip(np.asarray(draw["pass_rate_obs"][0], dtype=float), 1e-6, 1 - 1e-6)
         churn_rate = np.asarray(draw["churn_rate_obs"][0], dtype=float) / players
         start = time.process_time()
-        data = (x, None, pass_rate, churn_rate, players)
-        kappa_0 = self.scale_precision(seed, data)
         self.mcmc.run(
             jax.random.PRNGKey(seed + 1),
-            *data,
-            scale_precision=kappa_0,
+            x,
+            None,
+            pass_rate,
+            churn_rate,
+            players,
             extra_fields=("diverging", "num_steps"),
         )
         samples = self.mcmc.get_samples()
@@ -170,7 +154,6 @@ class Replicator:
             "min_bulk_ess": float(np.min(ess)),
             "divergences": int(np.sum(extra["diverging"])),
             "mean_steps": float(np.mean(extra["num_steps"])),
-            "scale_precision": kappa_0,
             "cpu_s": time.process_time() - start,
         }
 
@@ -249,18 +232,15 @@ def main() -> None:
     parser.add_argument("--n-skill", type=int, default=6)
     parser.add_argument("--max-failures", type=int, default=12)
     parser.add_argument(
-        "--scale-precision",
-        default="100",
-        help="kappa_0 of the residual scale: a number, or 'pilot' (see above)",
+        "--exact-attempts",
+        type=int,
+        default=DEFAULT_GRID.exact_attempts,
+        help="attempts of one grid entry each (later ones in blocks)",
     )
     parser.add_argument("--seeds", default=None, help="comma-separated seeds to run instead")
     parser.add_argument("--out", type=Path, default=RESULTS)
     parser.add_argument("--quick", action="store_true", help="tiny budgets, a scratch folder")
     args = parser.parse_args()
-    try:
-        args.scale_precision = check_scale_precision(args.scale_precision)
-    except SbiChurnError as exc:
-        parser.error(f"--scale-precision: {exc}")
     try:
         seeds = (
             [int(s) for s in args.seeds.split(",")]
@@ -274,23 +254,23 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     csv = args.out / "sbc_population_ranks.csv"
     settings_file = args.out / "sbc_population_settings.json"
+    done = set()
+    if csv.exists():
+        table = pd.read_csv(csv)
+        if "pass_precision" in table:
+            raise SystemExit(
+                f"{csv} holds ranks of the model before (a pass_precision column); "
+                "use another --out, or move the CSV and settings away to start over"
+            )
+        done = set(table.seed)
     settings = {k: getattr(args, k) for k in SETTINGS}
     recorded = json.loads(settings_file.read_text()) if settings_file.exists() else settings
-    recorded.setdefault("scale_precision", SCALE_PRECISION)  # runs before the option had it
     if recorded != settings:
         raise SystemExit(
             f"{settings_file} records other settings ({settings_file.read_text().strip()}); "
             "rerun with those, or remove the CSV and settings to start over"
         )
     settings_file.write_text(json.dumps(settings) + "\n")
-    done = set()
-    if csv.exists():
-        table = pd.read_csv(csv)
-        if "scale_precision" not in table:  # rows from before the option: kappa_0 was 100
-            table.insert(table.columns.get_loc("cpu_s"), "scale_precision", SCALE_PRECISION)
-            table.to_csv(csv.with_suffix(".tmp"), index=False)
-            csv.with_suffix(".tmp").replace(csv)
-        done = set(table.seed)
     todo = [seed for seed in seeds if seed not in done]
     run = Replicator(args)
     start = time.perf_counter()

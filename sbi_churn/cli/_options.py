@@ -11,23 +11,6 @@ import functools
 import click
 
 
-class ScalePrecision(click.ParamType):
-    """A positive number or ``pilot`` (``--scale-precision``)."""
-
-    name = "NUMBER|pilot"
-
-    def convert(self, value, param, ctx):
-        if value is None:
-            return None
-        from ..predictors.bayesian import check_scale_precision
-        from ..tables.errors import SbiChurnError
-
-        try:
-            return check_scale_precision(value)
-        except SbiChurnError:
-            self.fail(f"{value!r} is neither a positive number nor 'pilot'", param, ctx)
-
-
 def stacked(options: list):
     """One decorator applying click ``options`` in order (the first is listed first)."""
 
@@ -192,9 +175,8 @@ def extended_options():
 
 
 def sampler_options(warmup: int, draws: int):
-    """``--chains --warmup --draws --seed --target-accept --max-tree-depth --scale-precision
-    --residual-centre``, with the command's own warm-up and draw defaults, given to the
-    command as one ``sampler`` argument, a
+    """``--chains --warmup --draws --seed --target-accept --max-tree-depth``, with the
+    command's own warm-up and draw defaults, given to the command as one ``sampler`` argument, a
     :class:`~sbi_churn.predictors.settings.SamplerSettings`."""
     options = [
         count_option("--chains", default=4),
@@ -213,27 +195,6 @@ def sampler_options(warmup: int, draws: int):
             default=8,
             help="NUTS tree depth cap (at most 2^depth - 1 leapfrog steps a draw); a low cap "
             "makes a quick rough fit.",
-        ),
-        click.option(
-            "--scale-precision",
-            type=ScalePrecision(),
-            default=None,
-            help="kappa_0 of the observed levels' residual scale (default 100), or 'pilot' to "
-            "take it from a short pilot run: the same model, better geometry when the pass "
-            "precision is far from 100 (the pilot can double the fit time). Try it if the fit "
-            "diverges and pass_precision is far from 100.",
-        ),
-        click.option(
-            "--residual-centre",
-            type=click.Choice(["none", "pilot"]),
-            default="none",
-            show_default=True,
-            callback=lambda ctx, param, value: None if value == "none" else value,
-            help="'pilot': sample the observed levels' residuals centred where a short pilot "
-            "run puts them, with widths that follow the sampled pass precision (the same "
-            "model; replaces --scale-precision). With --target-accept 0.95 the fit of choice "
-            "when the default diverges or its pass_precision ESS is low; the pilot adds a "
-            "compile and 150 iterations.",
         ),
     ]
 
@@ -283,7 +244,8 @@ def grid_options():
         count_option(
             "--grid-failures",
             default=DEFAULT_GRID.max_failures,
-            help="Most failed attempts a player type tolerates on the grid.",
+            help="Most failed attempts a player type tolerates on the grid (attempts after the "
+            f"first {DEFAULT_GRID.exact_attempts} are represented in blocks).",
         ),
     ]
 

@@ -10,7 +10,6 @@ import click
 from ..reports.posterior import (
     REPORT_FILES,
     design_notes,
-    residual_coordinates,
     write_diagnostics,
     write_plots,
     write_predictions,
@@ -124,11 +123,7 @@ def fit(
         plots = write_plots(posterior, tables["retention"], work, observed_human=human)
         steps.update()
         steps.close()
-        settings = (
-            f"{sampler.describe()}, type grid "
-            f"{grid.n_skill} skills x {grid.max_failures} failures, "
-            f"{residual_coordinates(predictor)}, {interval:.0%} intervals"
-        )
+        settings = f"{sampler.describe()}, type grid {grid.describe()}, {interval:.0%} intervals"
         write_report(
             work,
             title="Bayesian population model fit",

@@ -99,7 +99,6 @@ def forecast(
     from ..reports.posterior import (
         REPORT_FILES,
         design_notes,
-        residual_coordinates,
         write_diagnostics,
         write_plots,
         write_report,
@@ -194,10 +193,8 @@ def forecast(
                 f"Fitted on the telemetry of levels <= {last_fit_level}; levels "
                 f"{int(held.index.min())}-{int(held.index.max())} ({len(held)} with telemetry) "
                 f"forecast as if new and checked against their held-back telemetry. "
-                f"NUTS {sampler.describe()}, type grid {grid.n_skill} skills x "
-                f"{grid.max_failures} failures; "
+                f"NUTS {sampler.describe()}, type grid {grid.describe()}; "
                 f"difficulty trend in level position {'on' if position_trend else 'off'}; "
-                f"{residual_coordinates(result.bayesian)}; "
                 f"{interval:.0%} credible intervals. Wall time {wall:.0f} s.",
                 *design_notes(result.bayesian, result.predictions),
                 "",

@@ -49,10 +49,10 @@ LOO_MIN_DRAWS = 25
 #: The limits each check uses (see the module docstring).
 #: Why the population model's fits leave PSIS-LOO out (a note of their reports).
 LOO_INVALID = (
-    "PSIS-LOO: not run. Every level with telemetry has a difficulty residual of its own, so "
-    "leaving a level's telemetry out takes away all the data on that parameter: importance "
-    "sampling from the full posterior cannot stand in for that refit (Pareto-k comes out high "
-    "at most levels whether or not the model fits). Compare models by K-fold cross-validation "
+    "PSIS-LOO: not run. A level's likelihood depends on the telemetry of the levels before it "
+    "(their difficulties, solved from their pass rates, set who reaches it), so leaving one "
+    "level out changes every later level's likelihood too, and importance sampling from the "
+    "full posterior does not stand in for that refit. Compare models by K-fold cross-validation "
     "over levels (`sbi-churn evaluate`), or by the future-levels split (`sbi-churn forecast`); "
     "`sbi-churn diagnose --loo` runs it anyway."
 )
@@ -122,8 +122,8 @@ class DiagnosticsReport:
         return (
             f"The chains disagree ({'; '.join(why)}): they found different answers, and the "
             "intervals mix them, so they are not usable. Do not act on these numbers: refit "
-            "with more warm-up (--warmup), another --seed, or --residual-centre pilot with "
-            "--target-accept 0.95, and check that the chains then agree."
+            "with more warm-up (--warmup), another --seed, or --target-accept 0.95, and check "
+            "that the chains then agree."
         )
 
     def by_variable(self) -> pd.DataFrame:
@@ -215,7 +215,7 @@ def diagnose(
     all). With ``loo``, LOO runs per observed site of the ``log_likelihood`` group, and
     jointly (whole levels) when there are several sites of the same shape. ``loo=False``
     leaves it out with a note saying why (:data:`LOO_INVALID`): what the population model's
-    fits do, since PSIS-LOO is invalid by design for a model with a parameter per observation.
+    fits do, since a level's likelihood there depends on the levels before it.
     """
     table = azc.summary(obj, var_names)
     post = azc.group(obj, "posterior")
@@ -311,9 +311,7 @@ def _warnings(report: DiagnosticsReport) -> list[str]:
                 f"{label} is below {THRESHOLDS[column]:.0f} for {_worst(bad, column, False)} "
                 f"(of {total} draws): too few effectively independent draws for {use}. "
                 "Run more draws (--draws) or more chains; low ESS with many leapfrog steps "
-                "points to poor geometry: reparameterise (in the population model, "
-                "--residual-centre pilot with --target-accept 0.95) or use a dense mass "
-                "matrix."
+                "points to poor geometry: reparameterise or use a dense mass matrix."
             )
     if report.divergences is not None and report.divergences.sum() > 0:
         n = int(report.divergences.sum())
@@ -321,10 +319,8 @@ def _warnings(report: DiagnosticsReport) -> list[str]:
             f"{n} divergent transition{'s' if n > 1 else ''} ({n / total:.2%} of draws, per "
             f"chain {report.divergences.tolist()}): the sampler met curvature it cannot "
             "follow, so the posterior is biased where it diverged. Raise target_accept "
-            "(e.g. 0.95) for smaller steps; in the population model, sample the residuals "
-            "pilot-centred (--residual-centre pilot, the same model), or if pass_precision "
-            "is far from 100 set --scale-precision near it; if divergences remain, "
-            "reparameterise the hierarchical scales (non-centred) or tighten their priors."
+            "(e.g. 0.95) for smaller steps; if divergences remain, reparameterise the "
+            "hierarchical scales (non-centred) or tighten their priors."
         )
     if report.bfmi is not None:
         low = np.flatnonzero(report.bfmi < THRESHOLDS["bfmi"])

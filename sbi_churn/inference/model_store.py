@@ -20,7 +20,9 @@ sibling folder, renamed into place when complete, under a lock that refuses a se
 so a reader sees the previous fit or the new one, never a mix, and a writer that dies leaves
 the previous fit in place. :func:`load_model` checks every file it reads (JSON, format, keys,
 checksum, netCDF, tables against the posterior's levels and features) and names in one line
-what is wrong. Formats: 2 (this one); 1 (before the checksum) still loads, unchecksummed.
+what is wrong. Format 3 (this one); formats 1 and 2 hold fits of the population model before
+its observed difficulties were solved from their pass rates (with a pass precision), which this
+version's model cannot replay: they are refused with a line that says to refit.
 
 :func:`load_model` rebuilds the predictor *without refitting*: it hands the stored tables and
 draws to the predictor's own ``restore``, which runs every step of ``fit`` but the sampling
@@ -33,8 +35,9 @@ ArviZ layout of :func:`predictor_to_arviz` (coordinates ``level`` 1..L, ``observ
 levels with telemetry, ``feature`` the feature names):
 
 * ``posterior``: every sampled and deterministic site (``difficulty_eps``, ``difficulty``,
-  ``pass_rate_latent``, ``churn_rate_latent`` over ``level``; ``difficulty_coef`` over
-  ``feature``; scalars);
+  ``pass_rate_latent``, ``pass_rate_sq_latent``, ``churn_rate_latent`` over ``level``;
+  ``pass_rate_log_density`` over ``observed_level``; ``difficulty_coef`` over ``feature``;
+  scalars);
 * ``posterior_predictive``: ``pass_rate_obs``, ``churn_rate_obs`` over ``observed_level``
   (ArviZ's convention: the same names and dims as ``observed_data``), and ``pass_rate``,
   ``churn_rate`` over every ``level`` of the sequence, telemetry or not;
@@ -67,13 +70,20 @@ __all__ = [
     "write_model_files",
 ]
 
-#: Format written: 2 adds ``posterior_sha256`` to ``model.json``.
-FORMAT_VERSION = 2
-#: Formats read. Format 1 folders (no checksum) still load, with every other check, so a
-#: long fit stored by an earlier version need not be redone.
-READABLE_FORMATS = (1, 2)
+#: Format written: 2 added ``posterior_sha256`` to ``model.json``; 3 is the population model
+#: with solved observed difficulties (no pass precision).
+FORMAT_VERSION = 3
+#: Formats read: fits of earlier population models cannot be replayed by this one.
+READABLE_FORMATS = (3,)
+_OLD_MODEL_FORMATS = (1, 2)
 MODEL_FILES = ("model.json", "features.csv", "human.csv", "posterior.nc")
-_LEVEL_SITES = ("difficulty_eps", "difficulty", "pass_rate_latent", "churn_rate_latent")
+_LEVEL_SITES = (
+    "difficulty_eps",
+    "difficulty",
+    "pass_rate_latent",
+    "pass_rate_sq_latent",
+    "churn_rate_latent",
+)
 # ArviZ's names for NumPyro's extra fields, back to NumPyro's.
 _EXTRA_FIELDS = {"diverging": "diverging", "n_steps": "num_steps", "energy": "energy"}
 
@@ -90,6 +100,7 @@ def _coords_dims(predictor: Any) -> tuple[dict, dict]:
         difficulty_coef=["feature"],
         pass_rate_obs=["observed_level"],
         churn_rate_obs=["observed_level"],
+        pass_rate_log_density=["observed_level"],
     )
     return coords, dims
 
@@ -180,15 +191,8 @@ def _sha256(path: Path) -> str:
 
 
 def _stored_params(predictor: Any) -> dict:
-    """Constructor parameters that rebuild this fit: a ``kappa_0`` or residual centre the fit
-    chose from the data (``scale_precision="pilot"``, ``residual_centre="pilot"``) is stored as
-    the numbers it chose, so loading replays the same model without a pilot run."""
-    params = predictor.get_params()
-    if "scale_precision" in params and getattr(predictor, "scale_precision_", None) is not None:
-        params["scale_precision"] = float(predictor.scale_precision_)
-    if "residual_centre" in params and getattr(predictor, "residual_centre_", None) is not None:
-        params["residual_centre"] = predictor.residual_centre_.to_dict()
-    return params
+    """Constructor parameters that rebuild this fit."""
+    return predictor.get_params()
 
 
 def load_model(directory: str | Path) -> Any:
@@ -286,6 +290,11 @@ def _read_meta(path: Path) -> dict:
     if "format" not in meta:
         raise _damaged(path, "has no 'format' key")
     version = meta["format"]
+    if version in _OLD_MODEL_FORMATS and not isinstance(version, bool):
+        raise SbiChurnError(
+            f"{path}: format {version} holds a fit of an earlier population model (with a pass "
+            "precision), which this sbi-churn cannot replay: refit with this version"
+        )
     if version not in READABLE_FORMATS or isinstance(version, bool):
         known = ", ".join(str(v) for v in READABLE_FORMATS)
         raise SbiChurnError(
@@ -297,7 +306,7 @@ def _read_meta(path: Path) -> dict:
         "params": dict,
         "feature_names": list,
         "num_chains": int,
-        **({"posterior_sha256": str} if version >= 2 else {}),
+        "posterior_sha256": str,
     }
     for key, kind in expected.items():
         if key not in meta:

@@ -100,8 +100,9 @@ def prior_predictive_check(
     """Prior predictive rates of a sequence with standardised ``covariates`` ``(L, F)``.
 
     ``draws`` joint prior draws of the parameters and of every level's observed pass and
-    churn rate (Beta observation noise, no player counts), with the model's own code; the
-    same ``seed`` gives the same draws. :meth:`BayesianPopulationPredictor.prior_predictive
+    churn rate (no player counts: the mean field's pass rate, a Beta churn rate), with the
+    model's own code; the same ``seed`` gives the same draws.
+    :meth:`BayesianPopulationPredictor.prior_predictive
     <sbi_churn.predictors.bayesian.BayesianPopulationPredictor.prior_predictive>` passes the
     covariates a fit would see. ``fixed`` holds parameters at given values (site name ->
     value, e.g. ``{"persistence_median": 44.0}``) and draws the rest from the prior: which
@@ -120,11 +121,9 @@ def prior_predictive_check(
         )
     if isinstance(draws, bool) or not isinstance(draws, int) or draws < 1:
         raise SbiChurnError(f"draws must be a whole number >= 1; got {draws!r}")
-    # centred=False: every level non-centred, which needs no observed pass rates (the same
-    # model; the data-scaled coordinates exist for NUTS's geometry only).
     model = handlers.condition(population_model, data=fixed) if fixed else population_model
     sample = Predictive(model, num_samples=draws)(
-        jax.random.PRNGKey(seed), features=covariates, grid=grid, centred=False
+        jax.random.PRNGKey(seed), features=covariates, grid=grid
     )
     return PriorPredictiveCheck(
         pass_rate=np.asarray(sample["pass_rate_obs"], dtype=float),

@@ -20,7 +20,24 @@ tolerates ``m`` failures makes at most ``m + 1`` attempts, so with ``Q_k = prod_
 
 The sums over ``k`` are cumulative sums along the attempt axis, and the persistence axis *is* the
 attempt axis (``m`` failures tolerated reads entry ``m``), so one pass over a
-``(skill, attempt, level)`` array gives every type.
+``(attempt, skill, level)`` array gives every type.
+
+**The attempt axis is blocked.** Casual players retry a level tens to hundreds of times, and a
+cap on persistence misstates churn wherever the population's persistence reaches it, so the axis
+runs to ``max_failures + 1`` attempts (400 by default) at the cost of a few dozen entries:
+entry ``j`` covers attempts ``(e_{j-1}, e_j]``, one attempt an entry up to ``exact_attempts``
+(24), then blocks whose sizes double every 3 blocks (the last one cut at ``max_failures + 1``).
+Within a block of ``b_j`` attempts the pass probability is held at that of its middle attempt
+``c_j``, so
+
+    log Q_j = sum_{i <= j} b_i log(1 - p(c_i)),   a pass in block i counts 1 / c_i,
+
+and a player allowed ``n = m + 1`` attempts with ``e_{j-1} < n <= e_j`` is split between the
+block's two edges in proportion to where ``n`` falls in it (the mean number of attempts allowed
+is kept). With ``exact_attempts > max_failures`` every block is one attempt and all of this is
+the exact per-attempt sum. The default (8 skill nodes, 42 entries) misstates churn by at most
+1.3 % and pass rates by 2e-4 against an exact 8 x 400 grid for persistence medians 5-150
+(``benchmarks/results/blocked_attempts.txt``).
 
 Who plays level ``l``: the share of type ``(s, m, b)`` is ``w0 * prod_{j<l} S_j``. Because ``b``
 enters every survival factor as ``(1 - b)``, the share factorises into a ``(s, m)`` part
@@ -31,12 +48,11 @@ mean ``alpha / (alpha + beta + l - 1)``. So the grid is skill x persistence only
     churn_l = F_l + (1 - F_l) alpha / (alpha + beta + l - 1),   F_l = E_l[P(fail out)],
 
 and the survivor shares are an exclusive cumulative sum of ``log P(pass)`` along the level axis,
-normalised per level with a log-sum-exp: no Python loop and no scan over levels. Skill is
+normalised per level with a softmax: no Python loop and no scan over levels. Skill is
 integrated by Gauss-Hermite quadrature (``n_skill`` nodes, probabilists' form).
 
-Precision: float32 (JAX's default) is enough. On 168 levels at the benchmark's parameters the
-rates and their gradients agree with a float64 evaluation to about 2e-7 (relative), far below
-any likelihood's resolution, and float32 halves the memory traffic of the big array.
+Precision: float32 (JAX's default) is enough: rates and gradients agree with a float64
+evaluation to about 2e-7 (relative), far below any likelihood's resolution.
 
 Rates are the telemetry definitions: ``pass_rate`` the mean over players who tried the level of
 ``1/attempts`` (0 if never passed), ``churn_rate`` the share of those players who then stopped.
@@ -58,9 +74,14 @@ __all__ = [
     "PopulationParams",
     "TypeGrid",
     "boredom_params",
+    "churn_rates",
     "level_rates",
+    "per_type_rates",
     "persistence_pmf",
+    "survivor_shares",
 ]
+
+_BLOCKS_PER_SIZE = 3  # blocks of one size before the size doubles
 
 
 class PopulationParams(NamedTuple):
@@ -96,7 +117,7 @@ class PopulationParams(NamedTuple):
 
 @dataclass(frozen=True)
 class TypeGrid:
-    """The quadrature grid of player types: ``n_skill`` skill nodes x ``max_failures + 1``.
+    """The quadrature grid of player types: ``n_skill`` skill nodes x a blocked attempt axis.
 
     Attributes
     ----------
@@ -105,19 +126,73 @@ class TypeGrid:
     max_failures:
         Largest persistence represented; players with more tolerance are lumped here
         (they make at most ``max_failures + 1`` attempts on one level).
+    exact_attempts:
+        Attempts represented one entry each; later ones in blocks (module docstring). With
+        ``exact_attempts > max_failures`` the axis is exact.
     """
 
     n_skill: int = 8
-    max_failures: int = 40
+    max_failures: int = 399
+    exact_attempts: int = 24
 
     def __post_init__(self) -> None:
-        if self.n_skill < 2 or self.max_failures < 1:
-            raise ValueError("TypeGrid needs n_skill >= 2 and max_failures >= 1")
+        if self.n_skill < 2 or self.max_failures < 1 or self.exact_attempts < 1:
+            raise ValueError("TypeGrid needs n_skill >= 2, max_failures >= 1, exact_attempts >= 1")
 
     @property
     def n_attempts(self) -> int:
-        """Attempt-axis length ``K = max_failures + 1``."""
+        """The most attempts a player makes on one level, ``max_failures + 1``."""
         return self.max_failures + 1
+
+    @property
+    def n_entries(self) -> int:
+        """Entries of the (blocked) attempt axis."""
+        return len(self.attempt_edges())
+
+    def attempt_edges(self) -> np.ndarray:
+        """``e_j``, the last attempt of each entry of the attempt axis (module docstring)."""
+        last = self.n_attempts
+        edges = list(range(1, min(self.exact_attempts, last) + 1))
+        size, count = 2, 0
+        while edges[-1] < last:
+            edges.append(min(edges[-1] + size, last))
+            count += 1
+            if count == _BLOCKS_PER_SIZE:
+                size, count = size * 2, 0
+        return np.asarray(edges, dtype=float)
+
+    def block_sizes_and_middles(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each entry's number of attempts ``b_j`` and middle attempt ``c_j``."""
+        edges = self.attempt_edges()
+        lower = np.concatenate([[0.0], edges[:-1]])
+        return edges - lower, (lower + 1.0 + edges) / 2.0
+
+    def edge_split(self) -> np.ndarray:
+        """The constant ``(J, N)`` matrix taking ``P(n = 1..N attempts allowed)`` to the
+        entries' persistence mass: ``n`` in ``(e_{j-1}, e_j]`` goes to entry ``j`` with weight
+        ``(n - e_{j-1}) / b_j`` and to entry ``j - 1`` with the rest (all of it to the first
+        entry for ``n = 1``); the identity on an exact axis."""
+        edges = self.attempt_edges()
+        lower = np.concatenate([[0.0], edges[:-1]])
+        allowed = np.arange(1, self.n_attempts + 1, dtype=float)
+        block = np.searchsorted(edges, allowed, side="left")
+        up = (allowed - lower[block]) / (edges[block] - lower[block])
+        split = np.zeros((len(edges), len(allowed)))
+        columns = np.arange(len(allowed))
+        split[block, columns] += up
+        split[np.maximum(block - 1, 0), columns] += 1.0 - up
+        return split
+
+    def persistence(self, median, sd):
+        """Persistence mass on each entry of the attempt axis, ``(J,)`` (sums to 1)."""
+        pmf = persistence_pmf(median, sd, self.max_failures)
+        if self.exact_attempts > self.max_failures:
+            return pmf
+        return jnp.asarray(self.edge_split(), dtype=pmf.dtype) @ pmf
+
+    def describe(self) -> str:
+        """One line for a report, e.g. ``8 skills x 400 attempts (42 entries)``."""
+        return f"{self.n_skill} skills x {self.n_attempts} attempts ({self.n_entries} entries)"
 
     def skill_nodes(self) -> tuple[np.ndarray, np.ndarray]:
         """Standard-normal nodes ``z`` and weights ``w`` (sum 1), shapes ``(n_skill,)``."""
@@ -126,7 +201,7 @@ class TypeGrid:
 
 
 DEFAULT_GRID = TypeGrid()
-"""The default grid (the one the speed targets refer to)."""
+"""The default grid: 8 skill nodes x 400 attempts in 42 entries."""
 
 
 def boredom_params(mean, concentration):
@@ -151,8 +226,61 @@ def persistence_pmf(median, sd, max_failures: int, xp=jnp):
     return cum[1:] - cum[:-1]
 
 
-def _cumprod(x, axis):
-    return jax.lax.associative_scan(jnp.multiply, x, axis=axis)
+def per_type_rates(difficulty, params: PopulationParams, grid: TypeGrid = DEFAULT_GRID):
+    """Per type and level, ``(J, S, L)`` (attempt-axis entry = persistence, skill node, level):
+    ``h`` (``E[1/A 1{pass}]``), ``E[1/A^2 1{pass}]``, ``log P(pass)`` and ``Q`` (the fail-out
+    probability), on the grid's blocked attempt axis (module docstring).
+
+    The attempt axis leads, so each sum over earlier attempts is one plain ``(J, J) @ (J, S L)``
+    matrix product (1.5x faster here than a ``(S, J, L)`` layout with ``einsum``).
+    """
+    d = jnp.asarray(difficulty)
+    dtype = d.dtype
+    z_nodes, _ = grid.skill_nodes()
+    n_entries, n_skill, n_levels = grid.n_entries, grid.n_skill, d.shape[0]
+    size, middle = (
+        jnp.asarray(a, dtype=dtype)[:, None, None] for a in grid.block_sizes_and_middles()
+    )
+    skill = params.skill_sd * jnp.asarray(z_nodes, dtype=dtype)
+    logits = (skill[None, :, None] + params.learning_rate * (middle - 1.0) - d[None, None]) / (
+        params.temperature
+    )
+    log_fail = -jax.nn.softplus(logits) * size
+    upto = jnp.asarray(np.tril(np.ones((n_entries, n_entries))), dtype=dtype)
+
+    def through(x):  # sum over the entries up to each entry
+        return (upto @ x.reshape(n_entries, -1)).reshape(n_entries, n_skill, n_levels)
+
+    q = jnp.exp(through(log_fail))
+    q_before = jnp.concatenate([jnp.ones_like(q[:1]), q[:-1]], axis=0)
+    passed_at = q_before - q
+    h = through(passed_at / middle)
+    h_sq = through(passed_at / middle**2)
+    log_pass = jnp.log1p(-jnp.minimum(q, 1.0 - 1e-7))
+    return h, h_sq, log_pass, q
+
+
+def survivor_shares(log_pass, params: PopulationParams, grid: TypeGrid = DEFAULT_GRID):
+    """``w_l(t)``, ``(J, S, L)``: each type's share of level ``l``'s players, from the types'
+    ``log P(pass)`` at every level (an exclusive sum over earlier levels, normalised)."""
+    dtype = log_pass.dtype
+    n_levels = log_pass.shape[-1]
+    _, w_nodes = grid.skill_nodes()
+    earlier = jnp.asarray(np.triu(np.ones((n_levels, n_levels)), 1), dtype=dtype)
+    log_surv = log_pass @ earlier
+    pmf = grid.persistence(params.persistence_median, params.persistence_sd)
+    log_w0 = (
+        jnp.log(jnp.maximum(pmf, 1e-30)).astype(dtype)[:, None]
+        + jnp.log(jnp.asarray(w_nodes, dtype=dtype))[None, :]
+    )
+    return jax.nn.softmax(log_w0[:, :, None] + log_surv, axis=(0, 1))
+
+
+def churn_rates(p_fail_out, params: PopulationParams):
+    """``(churn_l, boredom_l)``: ``churn_l = F_l + (1 - F_l) alpha / (alpha + beta + l - 1)``."""
+    alpha, beta = boredom_params(params.boredom_mean, params.boredom_concentration)
+    boredom = alpha / (alpha + beta + jnp.arange(p_fail_out.shape[0], dtype=p_fail_out.dtype))
+    return p_fail_out + (1.0 - p_fail_out) * boredom, boredom
 
 
 @partial(jax.jit, static_argnames="grid")
@@ -171,58 +299,22 @@ def level_rates(difficulty, params: PopulationParams, grid: TypeGrid = DEFAULT_G
     Returns
     -------
     dict of arrays of shape ``(n_levels,)``:
-        ``pass_rate`` (mean ``1/attempts``, 0 if never passed), ``churn_rate``, ``p_pass``
+        ``pass_rate`` (mean ``1/attempts``, 0 if never passed), ``pass_rate_sq`` (mean
+        ``1/attempts^2``, for the sampling variance of a pass rate), ``churn_rate``, ``p_pass``
         (share of players who pass), ``p_fail_out`` (share who exhaust their persistence),
         ``boredom`` (mean boredom of the level's players), ``retention`` (share of starting
         players still playing after the level, ``prod_{j<=l} (1 - churn_j)``).
     """
-    difficulty = jnp.asarray(difficulty)
-    z_nodes, w_nodes = grid.skill_nodes()
-    n_levels = difficulty.shape[0]
-    dtype = difficulty.dtype
-    attempt = jnp.arange(grid.n_attempts, dtype=dtype)  # k - 1
-    skill = params.skill_sd * jnp.asarray(z_nodes, dtype=dtype)
-    # Layout (skill, attempt, level): the level axis, the longest, is the innermost, so the
-    # elementwise work vectorises and the sums over earlier attempts and earlier levels are
-    # matrix products with constant triangular 0/1 matrices (cheap GEMMs on CPU, and their
-    # gradients are GEMMs too); together about twice as fast as scans along other layouts.
-    logits = (
-        skill[:, None, None]
-        + params.learning_rate * attempt[None, :, None]
-        - difficulty[None, None, :]
-    ) / params.temperature
-    fail = jax.nn.sigmoid(-logits)  # 1 - p_k
-    q = _cumprod(fail, axis=1)  # Q_k: every attempt up to k failed = P(fail out | m = k-1)
-    q_before = jnp.concatenate([jnp.ones_like(q[:, :1]), q[:, :-1]], axis=1)  # Q_{k-1}
-    upto = jnp.asarray(np.tril(np.ones((grid.n_attempts, grid.n_attempts))), dtype=dtype)
-    # inv_pass[s, m, l] = sum_{k <= m} (Q_{k-1} - Q_k) / k = E[1/A 1{pass} | m]
-    inv_pass = jnp.einsum("mk,skl->sml", upto, (q_before - q) / (attempt + 1.0)[:, None])
-    log_pass = jnp.log1p(-jnp.minimum(q, 1.0 - 1e-7))
-    # Survivor shares: exclusive sum of log P(pass) over earlier levels j < l.
-    earlier = jnp.asarray(np.triu(np.ones((n_levels, n_levels)), 1), dtype=dtype)
-    log_surv = log_pass @ earlier
-    log_surv = log_surv - jnp.max(log_surv, axis=(0, 1), keepdims=True)
-    w0 = (
-        jnp.asarray(w_nodes, dtype=dtype)[:, None, None]
-        * persistence_pmf(params.persistence_median, params.persistence_sd, grid.max_failures)[
-            None, :, None
-        ]
-    )
-    w = w0 * jnp.exp(log_surv)
-    w = w / jnp.sum(w, axis=(0, 1), keepdims=True)
-    pass_rate = jnp.sum(w * inv_pass, axis=(0, 1))
+    h, h_sq, log_pass, q = per_type_rates(difficulty, params, grid)
+    w = survivor_shares(log_pass, params, grid)
     p_fail_out = jnp.sum(w * q, axis=(0, 1))
-    alpha, beta = boredom_params(params.boredom_mean, params.boredom_concentration)
-    level_index = jnp.arange(n_levels, dtype=difficulty.dtype)  # l - 1
-    boredom = alpha / (alpha + beta + level_index)
-    p_pass = 1.0 - p_fail_out
-    churn_rate = p_fail_out + p_pass * boredom
-    retention = jnp.cumprod(1.0 - churn_rate)
+    churn_rate, boredom = churn_rates(p_fail_out, params)
     return {
-        "pass_rate": pass_rate,
+        "pass_rate": jnp.sum(w * h, axis=(0, 1)),
+        "pass_rate_sq": jnp.sum(w * h_sq, axis=(0, 1)),
         "churn_rate": churn_rate,
-        "p_pass": p_pass,
+        "p_pass": 1.0 - p_fail_out,
         "p_fail_out": p_fail_out,
         "boredom": boredom,
-        "retention": retention,
+        "retention": jnp.cumprod(1.0 - churn_rate),
     }

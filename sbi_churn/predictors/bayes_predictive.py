@@ -61,7 +61,7 @@ class PredictiveMixin:
     def _latent(self, raw: np.ndarray, eps: np.ndarray, index: np.ndarray) -> dict:
         """Mean-field rates per draw for features ``raw`` ``(L, F)`` and residuals ``eps``."""
         from ..population.bayes_model import POPULATION_SITES, population_params, skill_scale
-        from ..population.typegrid import PopulationParams, TypeGrid
+        from ..population.typegrid import PopulationParams
 
         s = {k: v[index] for k, v in self.samples_.items()}
         x = self._standardise(raw)
@@ -70,11 +70,11 @@ class PredictiveMixin:
             + s["difficulty_coef"] @ x.T
             + s["difficulty_sd"][..., None] * eps
         )
-        batched = _batched_rates(TypeGrid(self.n_skill, self.max_failures))
+        batched = _batched_rates(self._grid())
         flat_d = d.reshape(-1, d.shape[-1]).astype(np.float32)
         mean_field = population_params({k: s[k].reshape(-1) for k in POPULATION_SITES})
         params = [np.asarray(p, dtype=np.float32) for p in mean_field[:-1]]
-        out: dict[str, list] = {"pass_rate": [], "churn_rate": []}
+        out: dict[str, list] = {"pass_rate": [], "pass_rate_sq": [], "churn_rate": []}
         for start in range(0, len(flat_d), _CHUNK):
             part = slice(start, start + _CHUNK)
             chunk = PopulationParams(*(p[part] for p in params), np.ones_like(params[0][part]))
@@ -97,15 +97,15 @@ class PredictiveMixin:
         return np.maximum(np.round(n), 1.0)
 
     def _observed(self, latent: dict, index: np.ndarray, players, rng) -> dict:
-        """Posterior predictive draws of the *observed* rates (the likelihood's noise)."""
-        from ..population.bayes_model import predictive_precision
+        """Posterior predictive draws of the *observed* rates (the likelihood's noise: a pass
+        rate's sampling noise over its players, the churn rate's Beta-binomial)."""
+        from ..population.bayes_model import pass_sampling_sd
 
-        kp = self.samples_["pass_precision"][index][..., None]
         kc = self.samples_["churn_precision"][index][..., None]
-        mu_p = np.clip(latent["pass_rate"], 1e-6, 1 - 1e-6)
         mu_c = np.clip(latent["churn_rate"], 1e-6, 1 - 1e-6)
-        phi = predictive_precision(kp, players)
-        pass_obs = rng.beta(mu_p * phi, (1 - mu_p) * phi)
+        sigma = pass_sampling_sd(latent["pass_rate"], latent["pass_rate_sq"], players, xp=np)
+        noisy = latent["pass_rate"] + sigma * rng.normal(size=sigma.shape)
+        pass_obs = np.clip(noisy, 0.0, 1.0)
         p_churn = rng.beta(mu_c * kc, (1 - mu_c) * kc)
         if players is None:
             churn_obs = p_churn
@@ -122,8 +122,8 @@ class PredictiveMixin:
             index = self._draw_index(thin=not fitted)
         if fitted and eps is None:
             latent = {
-                "pass_rate": self.samples_["pass_rate_latent"][index].astype(float),
-                "churn_rate": self.samples_["churn_rate_latent"][index].astype(float),
+                name: self.samples_[f"{name}_latent"][index].astype(float)
+                for name in ("pass_rate", "pass_rate_sq", "churn_rate")
             }
         else:
             eps = self._eps(source, index, rng) if eps is None else eps

@@ -22,19 +22,17 @@ Fitted state (scikit-learn style, trailing underscore):
     what each entry of ``difficulty_coef`` multiplies: the kept feature names, then
     ``"level position"`` with ``position_trend``;
 ``observed_levels_``, ``observed_``
-    levels with telemetry and their Human rows (``pass_rate``, ``churn_rate``, ``players``);
-``scale_precision_``, ``residual_centre_``
-    the coordinates NUTS sampled the observed residuals in: ``kappa_0`` of the data-scaled
-    residuals (``None`` with pilot-centred ones) and the
-    :class:`~sbi_churn.population.centring.ResidualCentre` (``None`` without).
+    levels with telemetry and their Human rows (``pass_rate``, ``churn_rate``, ``players``).
 
 Predictions for a sequence: each level that is a level of the fitted sequence (same position and
 same features) keeps its posterior ``difficulty_eps`` draws; any other level (appended, inserted,
 or with changed features) gets fresh ``eps ~ N(0, 1)`` draws, so its interval widens by exactly
 the difficulty that features do not explain. Levels of the fitted sequence without telemetry are
 sampled in the fit with the rest; their posterior is their prior, updated only by what the
-survivors at later levels say. Intervals are posterior predictive intervals of the *observed*
-rates (likelihood noise included); the mean-field rates are the ``*_latent`` columns.
+survivors at later levels say. A level with telemetry has no sampled residual: its difficulty
+is solved from its pass rate in every draw (the model's docstring). Intervals are posterior
+predictive intervals of the *observed* rates (likelihood noise included); the mean-field
+rates are the ``*_latent`` columns.
 
 Why one module of some 450 lines: a third of it is the class docstring, which documents every
 constructor parameter; the sampler itself is :mod:`~sbi_churn.predictors.nuts`, the
@@ -61,13 +59,11 @@ from .nuts import (
     rerun_stuck_chains,
     run_chains,
 )
-from .settings import SamplerSettings, check_residual_centre, check_scale_precision
+from .settings import SamplerSettings
 
 __all__ = [
     "BayesianPopulationPredictor",
     "StuckChainWarning",
-    "check_residual_centre",
-    "check_scale_precision",
     "choose_chain_method",
     "reclaim_compiled_code",
 ]
@@ -80,19 +76,17 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
     ----------
     num_chains, num_warmup, num_samples:
         NUTS chains, warm-up and kept draws per chain.
-    n_skill, max_failures:
+    n_skill, max_failures, exact_attempts:
         The type grid (:class:`~sbi_churn.population.typegrid.TypeGrid`).
     target_accept:
         NUTS target acceptance probability.
     dense_mass:
         Mass-matrix structure: ``"globals"`` (default) adapts a dense block over the global
-        parameters and a diagonal over the per-level difficulties; ``True`` one dense matrix
-        over everything; ``False`` a diagonal. Why the block: a dense ``(L + 13)``-square
-        matrix cannot be estimated from a warm-up of a few hundred draws, and NUTS then runs
-        to its tree-depth cap; the globals are few and strongly correlated (e.g. learning rate
-        and persistence), while each level's difficulty is pinned by its own telemetry.
-        Measured on 168 simulated levels (1 chain, 300 warm-up + 200 draws): 255 leapfrog steps
-        per draw with the full dense matrix, 36 with the block, at a similar bulk ESS.
+        parameters and a diagonal over the residuals of levels without telemetry; ``True``
+        one dense matrix over everything; ``False`` a diagonal. Why the block: the globals are
+        few and strongly correlated (e.g. learning rate and persistence), while the residuals
+        of levels without telemetry are about independent of each other, and a dense matrix
+        over all of them cannot be estimated from a warm-up of a few hundred draws.
     max_tree_depth:
         NUTS tree depth cap.
     chain_method:
@@ -106,38 +100,11 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         miss of a level's difficulty drifts along the sequence; without the covariate a new level's
         residual is centred on 0, with it on the trend of the levels before it. Position is
         the slot, not the level: a level moved by :meth:`what_if` takes its new position.
-    scale_precision:
-        ``kappa_0`` of the observed levels' residual scale (see
-        :func:`~sbi_churn.population.bayes_model.population_model`): ``None`` for the model's
-        default (:data:`~sbi_churn.population.bayes_model.SCALE_PRECISION`, 100), a positive
-        number, or ``"pilot"`` for the posterior median of the pass precision from a short
-        pilot run (one chain, :attr:`PILOT_WARMUP` warm-up + :attr:`PILOT_DRAWS` draws, at
-        the default ``kappa_0``). The model is the same either way. The pilot helps where the
-        pass precision is far from 100 (on such simulated fits it removed most divergences)
-        but costs a compile and 150 iterations before the step size and mass matrix adapt:
-        on the bundled forecast (134 levels, pass precision about 120) it took the fit from
-        142 s to 343 s, the smallest bulk ESS of a global 156 against 159. Use it when a fit
-        diverges and its ``pass_precision`` is far from 100. The value used is
-        ``scale_precision_``. Leave it ``None`` with ``residual_centre``.
-    residual_centre:
-        ``None`` (the data-scaled residuals above), ``"pilot"`` or a mapping with
-        ``residual`` (one per level with telemetry, in level order), ``pass_precision`` and
-        ``difficulty_sd``: sample the observed residuals *pilot-centred* (see
-        :func:`~sbi_churn.population.bayes_model.population_model`), centred on what a short
-        pilot run (as for ``scale_precision``) says each level's data imply, with widths that
-        follow the sampled pass precision. The same model in coordinates that follow both its
-        pass precision and its difficulty spread; with ``target_accept=0.95`` it met every
-        diagnostics target of the 168-level benchmark where the default did not (module
-        docstring of ``bayes_model``). The centre used is ``residual_centre_``; a stored model
-        keeps it as numbers, so loading runs no pilot.
     seed:
         Seed of the sampler and of the predictive draws.
     progress_bar:
         Show NumPyro's progress bar.
     """
-
-    PILOT_WARMUP = 100
-    PILOT_DRAWS = 50
 
     def __init__(
         self,
@@ -146,13 +113,12 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         num_samples: int = 1000,
         n_skill: int = DEFAULT_GRID.n_skill,
         max_failures: int = DEFAULT_GRID.max_failures,
+        exact_attempts: int = DEFAULT_GRID.exact_attempts,
         target_accept: float = 0.85,
         dense_mass: bool | str = "globals",
         max_tree_depth: int = 8,
         chain_method: str = "auto",
         position_trend: bool = False,
-        scale_precision: float | str | None = None,
-        residual_centre: str | dict | None = None,
         seed: int = 0,
         progress_bar: bool = False,
     ) -> None:
@@ -161,13 +127,12 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         self.num_samples = num_samples
         self.n_skill = n_skill
         self.max_failures = max_failures
+        self.exact_attempts = exact_attempts
         self.target_accept = target_accept
         self.dense_mass = dense_mass
         self.max_tree_depth = max_tree_depth
         self.chain_method = chain_method
         self.position_trend = position_trend
-        self.scale_precision = scale_precision
-        self.residual_centre = residual_centre
         self.seed = seed
         self.progress_bar = progress_bar
 
@@ -182,6 +147,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
             **sampler.predictor_params(),
             n_skill=grid.n_skill,
             max_failures=grid.max_failures,
+            exact_attempts=grid.exact_attempts,
             **params,
         )
 
@@ -207,8 +173,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         sampler statistics (``diverging``, ``num_steps``, ``energy``; any may be missing). The
         inputs go through the steps of ``fit`` but the sampling (validation, the released-level
         design, the checks, standardisation and model arguments), so the rebuilt predictor
-        predicts exactly as the fitted one did. A ``"pilot"`` setting runs its pilot again (a
-        stored fit keeps the numbers its pilot chose instead); stuck chains are not rerun.
+        predicts exactly as the fitted one did; stuck chains are not rerun.
         """
         features, human = self._start_fit(features, human)
         self._prepare(features, human)
@@ -231,15 +196,9 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
     def _prepare(self, features: pd.DataFrame, human: pd.DataFrame) -> None:
         """Every step of a fit before sampling, shared by ``fit`` and :meth:`restore`.
 
-        Checks the telemetry and the settings, records the fitted sequence, builds the model's
-        arguments (``model_kwargs_``) and fixes the observed residuals' coordinates
-        (``scale_precision_``, ``residual_centre_``), with a pilot run where asked.
+        Checks the telemetry and the settings, records the fitted sequence and builds the
+        model's arguments (``model_kwargs_``).
         """
-        import jax
-
-        from ..population.bayes_model import SCALE_PRECISION
-        from ..population.centring import ResidualCentre
-
         reclaim_compiled_code()  # the earlier fits' programs, before this one adds its own
         self.chain_method_ = choose_chain_method(self.num_chains, self.chain_method)
         raw = features.to_numpy(dtype=float)
@@ -249,43 +208,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
             self.coefficient_names_.append("level position")
         self.observed_ = beta_scorable_telemetry(human)
         self.observed_levels_ = self.observed_.index.to_numpy()
-        kappa_0 = check_scale_precision(
-            SCALE_PRECISION if self.scale_precision is None else self.scale_precision
-        )
-        centre = check_residual_centre(self.residual_centre, len(self.observed_levels_))
-        if centre is not None and self.scale_precision is not None:
-            raise SbiChurnError(
-                "scale_precision and residual_centre set the observed residuals' coordinates "
-                "two ways; give one of them (residual_centre follows the sampled pass "
-                "precision, so it needs no kappa_0)"
-            )
         self.model_kwargs_ = self._model_kwargs(self._standardise(raw))
-        if kappa_0 == "pilot" or centre == "pilot":
-            # A function of the data alone (and the seed), so the posterior is unchanged.
-            pilot = self._sampler(self.PILOT_WARMUP, self.PILOT_DRAWS, 1, "sequential")
-            pilot.run(
-                jax.random.PRNGKey(self.seed + 1),
-                **self.model_kwargs_,
-                scale_precision=SCALE_PRECISION,
-            )
-            draws = {k: np.asarray(v, dtype=float) for k, v in pilot.get_samples().items()}
-            if kappa_0 == "pilot":
-                kappa_0 = float(np.median(draws["pass_precision"]))
-            if centre == "pilot":
-                at = self.model_kwargs_["observed_levels"]
-                residual = draws["difficulty_eps"][:, at] * draws["difficulty_sd"][:, None]
-                centre = ResidualCentre(
-                    residual.mean(axis=0),
-                    float(np.median(draws["pass_precision"])),
-                    float(np.median(draws["difficulty_sd"])),
-                )
-        if centre is None:
-            self.scale_precision_ = kappa_0
-            self.model_kwargs_["scale_precision"] = kappa_0
-        else:
-            self.scale_precision_ = None
-            self.model_kwargs_["residual_centre"] = centre
-        self.residual_centre_ = centre
 
     def _sample(self) -> None:
         """NUTS on the prepared model: ``mcmc_``, ``draws_``, ``sample_stats_`` (stuck chains
@@ -338,18 +261,20 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         if self.samples_["pass_rate_latent"].shape[-1] == len(raw):
             return
         n_chains, per_chain = self.draws_["difficulty_sd"].shape[:2]
+        through = self.samples_["pass_rate_latent"].shape[-1]
         index = np.arange(n_chains * per_chain).reshape(n_chains, per_chain)
         latent = self._latent(raw, self.samples_["difficulty_eps"][index], index)
         for name, values in latent.items():
-            dtype = self.draws_[f"{name}_latent"].dtype
-            self.draws_[f"{name}_latent"] = values.astype(dtype)
+            # The sampled levels keep the model's own rates (an observed level's equals its
+            # telemetry exactly); the later ones come from the recomputed sequence.
+            fitted = self.draws_[f"{name}_latent"]
+            tail = values[..., through:].astype(fitted.dtype)
+            self.draws_[f"{name}_latent"] = np.concatenate([fitted, tail], axis=-1)
             self.samples_[f"{name}_latent"] = self.draws_[f"{name}_latent"].reshape(
                 n_chains * per_chain, -1
             )
 
     def _model_kwargs(self, x_std: np.ndarray) -> dict[str, Any]:
-        from ..population.typegrid import TypeGrid
-
         obs = self.observed_
         players = obs["players"].to_numpy(dtype=float) if "players" in obs else None
         return {
@@ -358,8 +283,15 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
             "pass_rate": obs["pass_rate"].to_numpy(dtype=float),
             "churn_rate": obs["churn_rate"].to_numpy(dtype=float),
             "players": players,
-            "grid": TypeGrid(self.n_skill, self.max_failures),
+            "grid": self._grid(),
         }
+
+    def _grid(self) -> TypeGrid:
+        """The type grid of the predictor's settings (a bad one raises naming it)."""
+        try:
+            return TypeGrid(self.n_skill, self.max_failures, self.exact_attempts)
+        except (TypeError, ValueError) as error:
+            raise SbiChurnError(f"bad type grid: {error}") from None
 
     def _standardise(self, raw: np.ndarray) -> np.ndarray:
         """Standardised covariates ``(L, F)`` of a sequence, ``(L, F + 1)`` with the position."""
@@ -386,33 +318,31 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         raw = features.to_numpy(dtype=float)
         design = ReleasedDesign().fit(features, human.index)
         x = _covariates(design, raw, len(raw), self.position_trend)
-        grid = TypeGrid(self.n_skill, self.max_failures)
-        return prior_predictive_check(x, draws=draws, grid=grid, seed=seed, fixed=fixed)
+        return prior_predictive_check(x, draws=draws, grid=self._grid(), seed=seed, fixed=fixed)
 
     def log_likelihood(self) -> dict[str, np.ndarray]:
         """Pointwise log-likelihood of the telemetry, ``(n_chains, n_draws, n_obs)`` per site.
 
-        Sites ``pass_rate_obs`` and ``churn_rate_obs`` (the latter on the count scale when the
-        Human table has ``players``), in the order of :attr:`observed_levels_`. Scored from
-        the stored mean-field rates (``*_rate_latent``) with the model's own likelihood, so the
-        mean field is not evaluated again.
+        Sites ``pass_rate_obs`` (the density of the observed pass rate given the globals and
+        the earlier levels' telemetry, its level's residual integrated out: the model's change
+        of variables) and
+        ``churn_rate_obs`` (on the count scale when the Human table has ``players``), in the
+        order of :attr:`observed_levels_`. Read from the draws (``pass_rate_log_density``) and
+        scored from the stored mean-field churn rates, so the mean field is not evaluated
+        again.
         """
-        from ..population.bayes_model import churn_observation, observation_distributions
+        from ..population.bayes_model import churn_distribution, churn_observation
 
         self._check_fitted()
         kw = self.model_kwargs_
         at = np.asarray(kw["observed_levels"])
         draws = self.draws_
         players = kw["players"]
-        pass_dist, churn_dist = observation_distributions(
-            draws["pass_rate_latent"][..., at],
-            draws["churn_rate_latent"][..., at],
-            draws["pass_precision"][..., None],
-            draws["churn_precision"][..., None],
-            players,
+        churn_dist = churn_distribution(
+            draws["churn_rate_latent"][..., at], draws["churn_precision"][..., None], players
         )
         return {
-            "pass_rate_obs": np.asarray(pass_dist.log_prob(kw["pass_rate"])),
+            "pass_rate_obs": np.asarray(draws["pass_rate_log_density"], dtype=float),
             "churn_rate_obs": np.asarray(
                 churn_dist.log_prob(churn_observation(kw["churn_rate"], players))
             ),

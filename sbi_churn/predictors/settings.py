@@ -10,11 +10,9 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from ..tables.errors import SbiChurnError
 
-__all__ = ["SamplerSettings", "check_residual_centre", "check_scale_precision"]
+__all__ = ["SamplerSettings"]
 
 
 @dataclass(frozen=True)
@@ -23,9 +21,7 @@ class SamplerSettings:
 
     ``chains`` chains of ``warmup`` warm-up and ``draws`` kept draws each, ``seed``,
     ``target_accept`` (NUTS's target acceptance probability), ``max_tree_depth`` (at most
-    ``2^depth - 1`` leapfrog steps a draw), and the observed residuals' coordinates:
-    ``scale_precision`` (``None``, a positive number or ``"pilot"``) and ``residual_centre``
-    (``None`` or ``"pilot"``); the predictor's docstring says what each does. Bad values raise
+    ``2^depth - 1`` leapfrog steps a draw). Bad values raise
     :class:`~sbi_churn.tables.errors.SbiChurnError` naming the setting.
     """
 
@@ -35,8 +31,6 @@ class SamplerSettings:
     seed: int = 0
     target_accept: float = 0.85
     max_tree_depth: int = 8
-    scale_precision: float | str | None = None
-    residual_centre: str | None = None
 
     def __post_init__(self) -> None:
         for name in ("chains", "warmup", "draws", "max_tree_depth"):
@@ -47,10 +41,6 @@ class SamplerSettings:
             raise SbiChurnError(f"seed must be a whole number; got {self.seed!r}")
         if not 0 < float(self.target_accept) < 1:
             raise SbiChurnError(f"target_accept must be in (0, 1); got {self.target_accept!r}")
-        if self.scale_precision is not None:
-            object.__setattr__(self, "scale_precision", check_scale_precision(self.scale_precision))
-        if self.residual_centre not in (None, "pilot"):
-            check_residual_centre(self.residual_centre)  # a stored centre: checked, kept
 
     def predictor_params(self) -> dict[str, Any]:
         """The settings under :class:`BayesianPopulationPredictor`'s parameter names."""
@@ -61,8 +51,6 @@ class SamplerSettings:
             "seed": self.seed,
             "target_accept": self.target_accept,
             "max_tree_depth": self.max_tree_depth,
-            "scale_precision": self.scale_precision,
-            "residual_centre": self.residual_centre,
         }
 
     def describe(self) -> str:
@@ -76,47 +64,3 @@ class SamplerSettings:
     def replace(self, **changes: Any) -> SamplerSettings:
         """A copy with ``changes`` (checked like the original)."""
         return dataclasses.replace(self, **changes)
-
-
-def check_scale_precision(value: float | str) -> float | str:
-    """``"pilot"`` or a positive finite float, else an error naming the value (the one rule
-    for ``scale_precision``, used by the predictor, the CLI and the SBC benchmark)."""
-    if value == "pilot":
-        return value
-    try:
-        kappa_0 = float(value)
-    except (TypeError, ValueError):
-        kappa_0 = float("nan")
-    if not (np.isfinite(kappa_0) and kappa_0 > 0):
-        raise SbiChurnError(f"scale_precision must be a positive number or 'pilot'; got {value!r}")
-    return kappa_0
-
-
-def check_residual_centre(value: Any, n_observed: int | None = None) -> Any:
-    """``None``, ``"pilot"`` or a :class:`~sbi_churn.population.centring.ResidualCentre`
-    (from one or a mapping with its fields, ``residual`` holding ``n_observed`` numbers),
-    else an error naming what is wrong."""
-    from ..population.centring import ResidualCentre
-
-    if value is None or value == "pilot":
-        return value
-    if isinstance(value, ResidualCentre):
-        fields = value.to_dict()
-    elif isinstance(value, dict) and set(value) == {"residual", "pass_precision", "difficulty_sd"}:
-        fields = value
-    else:
-        raise SbiChurnError(
-            "residual_centre must be None, 'pilot' or a mapping with residual, pass_precision "
-            f"and difficulty_sd; got {value!r:.200}"
-        )
-    try:
-        centre = ResidualCentre(**fields)
-    except (TypeError, ValueError) as error:
-        raise SbiChurnError(f"bad residual_centre: {error}") from None
-    if n_observed is not None and centre.residual.size != n_observed:
-        raise SbiChurnError(
-            f"residual_centre has {centre.residual.size} residuals but the Human table has "
-            f"{n_observed} levels with telemetry; a centre belongs to the telemetry it was "
-            "fitted on"
-        )
-    return centre

@@ -43,14 +43,6 @@ def model_parameters(posterior: Any) -> list[str] | None:
     return names or None
 
 
-def residual_coordinates(predictor: Any) -> str:
-    """How a fitted Bayesian predictor sampled the observed residuals, in words for a report."""
-    if predictor.residual_centre_ is not None:
-        return "observed residuals pilot-centred"
-    pilot = " (from a pilot run)" if predictor.scale_precision == "pilot" else ""
-    return f"residual scale kappa_0 {predictor.scale_precision_:.4g}{pilot}"
-
-
 def design_notes(predictor: Any, predictions: pd.DataFrame) -> list[str]:
     """Report lines naming the features left out of the fit and the levels extrapolated.
 

@@ -246,7 +246,7 @@ def _header(result: ReproductionResult, command: str | None, wall_s: float | Non
         else f"Bayesian model on {s.bayesian_agent} features "
         f"({', '.join(s.bayesian_feature_sets)}), NUTS {s.sampler.chains} chains × "
         f"({s.sampler.warmup} warm-up + {s.sampler.draws} draws), type grid "
-        f"{s.grid.n_skill} skills × {s.grid.max_failures} failures."
+        f"{s.grid.describe()}."
     )
     n_fits = result.fits_run + result.fits_reused
     return [

@@ -1,5 +1,5 @@
-"""Study code (not the package's model): the mean-field cascade with each observed level's
-difficulty solved from its pass rate (JAX, differentiable).
+"""The mean-field cascade run backwards: each observed level's difficulty solved from its pass
+rate, every level at once (JAX, differentiable).
 
 :func:`~sbi_churn.population.typegrid.level_rates` maps difficulties ``d_1..d_L`` to rates.
 Here the map runs the other way on the levels with telemetry: given a level's mean-field pass
@@ -12,20 +12,20 @@ over the player types ``t = (persistence, skill node)``, ``w_l(t)`` the share of
 among level ``l``'s players. ``f_l`` falls strictly with ``d_l`` from 1 to 0, so the root exists
 and is unique for ``0 < p_l < 1``; a level without telemetry keeps the difficulty it is given.
 
-All levels are solved at once, with no scan over levels. ``f_l`` depends on ``d_j``, ``j <= l``
-(the survivors of earlier levels, and ``d_l``), and its Jacobian is lower triangular with a
-low-rank strict lower part,
+``f_l`` depends on ``d_j``, ``j <= l`` (the survivors of earlier levels, and ``d_l``), and its
+Jacobian is lower triangular with a low-rank strict lower part,
 
     df_l / dd_l = D_l = sum_t w_l(t) dh_l(t) / dd_l,
     df_l / dd_j = sum_t A_l(t) B_j(t),   j < l,
     A_l(t) = w_l(t) (h_l(t) - f_l),   B_j(t) = d log P_j(pass | t) / dd_j
 
 (a survivor share moves with ``d_j`` through ``log P_j(pass | t)``, renormalised over types).
-Every term comes from one pass of the vectorised mean field with a forward derivative, and the
-``L x L`` Jacobian from one matrix product, so a full Newton step on ``logit f_l(d) = logit
-p_l`` (levels without telemetry: ``d_l = given_l``) is one mean-field pass and one triangular
-solve. It starts from the difficulty that gives ``p_l`` to the level-1 population (a table
-lookup), takes ``NEWTON_STEPS`` full steps and ``CHORD_STEPS`` more with the last Jacobian.
+Every term comes from one pass of the mean field with a forward derivative, and the ``L x L``
+Jacobian from one matrix product, so a full Newton step on ``logit f_l(d) = logit p_l``
+(levels without telemetry: ``d_l = given_l``) is one mean-field pass and one triangular solve.
+It starts from the difficulty that gives ``p_l`` to the level-1 population (a table lookup),
+takes ``NEWTON_STEPS`` full steps and ``CHORD_STEPS`` more with the last Jacobian (median
+pass-rate gap 2e-7, worst 1.4e-4 over prior draws; ``benchmarks/results/solved_difficulties.txt``).
 
 Derivatives: :func:`solve_difficulties` has a custom VJP from the implicit function theorem.
 With ``G(d, theta) = 0`` the root equations and ``M = dG/dd`` (lower triangular), a cotangent
@@ -33,10 +33,6 @@ With ``G(d, theta) = 0`` the root equations and ``M = dG/dd`` (lower triangular)
 (one reverse pass of the mean field at fixed ``d``), never differentiating the iterations. The
 change of variables from ``d_l`` to ``p_l`` has the triangular Jacobian ``dd_l / dp_l = 1 /
 D_l`` (earlier levels held fixed), returned as ``log_jacobian``.
-
-This replaced a first version that scanned the levels one by one (3 Newton steps a level,
-``jax.lax.custom_root``): the same roots and gradients (to float32 precision), a gradient
-1.6-2x dearer (benchmarks/results/solved_difficulties.txt).
 """
 
 from __future__ import annotations
@@ -45,114 +41,25 @@ from functools import partial
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax.scipy.linalg import solve_triangular
 
-from sbi_churn.population.typegrid import (
+from .typegrid import (
     DEFAULT_GRID,
     PopulationParams,
     TypeGrid,
-    boredom_params,
-    persistence_pmf,
+    churn_rates,
+    per_type_rates,
+    survivor_shares,
 )
 
-__all__ = [
-    "CHORD_STEPS",
-    "NEWTON_STEPS",
-    "cascade_terms",
-    "mean_field_rates",
-    "solve_cascade",
-    "solve_difficulties",
-]
+__all__ = ["CHORD_STEPS", "NEWTON_STEPS", "cascade_terms", "solve_cascade", "solve_difficulties"]
 
 NEWTON_STEPS = 2
-"""Full Newton steps from the first guess; the study checks the root's accuracy."""
+"""Full Newton steps from the first guess."""
 CHORD_STEPS = 2
 """Then steps with the last full step's Jacobian (a forward pass each, no derivatives)."""
 _MAX_STEP = 2.0  # clip on one Newton step per level, in difficulty units
 _GUESS_POINTS = 64  # difficulties in the first guess's table
-
-
-def _attempt_axis(grid) -> tuple[np.ndarray, np.ndarray]:
-    """Each attempt-axis entry's number of attempts ``b_j`` and middle attempt ``m_j``: ones
-    and ``1..K`` for a :class:`TypeGrid`, blocks for a
-    :class:`~solved_difficulties.blocked.BlockedGrid`."""
-    if isinstance(grid, TypeGrid):
-        return np.ones(grid.n_attempts), np.arange(1.0, grid.n_attempts + 1.0)
-    return grid.sizes_and_middles()
-
-
-def _persistence(params: PopulationParams, grid):
-    """Persistence mass per attempt-axis entry, ``(K,)``."""
-    if isinstance(grid, TypeGrid):
-        return persistence_pmf(params.persistence_median, params.persistence_sd, grid.max_failures)
-    return grid.persistence(params.persistence_median, params.persistence_sd)
-
-
-def _per_type(d, params: PopulationParams, grid: TypeGrid):
-    """Per type and level ``(K, S, L)`` (persistence, skill node, level): ``h``
-    (``E[1/A 1{pass}]``), ``E[1/A^2 1{pass}]``, ``log P(pass)`` and ``Q`` (fail-out
-    probability), as in ``typegrid.level_rates`` (on a blocked axis, with the pass probability
-    of a block's middle attempt for all of its attempts).
-
-    The persistence (= attempt) axis leads, so each sum over earlier attempts is one plain
-    ``(K, K) @ (K, S L)`` matrix product with no transposes (1.5x faster than the
-    ``(S, K, L)`` layout with ``einsum`` here).
-    """
-    z_nodes, _ = grid.skill_nodes()
-    dtype = d.dtype
-    n_attempts, n_skill, n_levels = grid.n_attempts, grid.n_skill, d.shape[0]
-    size, middle = (jnp.asarray(a, dtype=dtype)[:, None, None] for a in _attempt_axis(grid))
-    skill = params.skill_sd * jnp.asarray(z_nodes, dtype=dtype)
-    logits = skill[None, :, None] + params.learning_rate * (middle - 1.0) - d[None, None]
-    log_fail = -jax.nn.softplus(logits) * size
-    upto = jnp.asarray(np.tril(np.ones((n_attempts, n_attempts))), dtype=dtype)
-
-    def through(x):  # sum over attempts 1..m, for every m
-        return (upto @ x.reshape(n_attempts, -1)).reshape(n_attempts, n_skill, n_levels)
-
-    q = jnp.exp(through(log_fail))
-    q_before = jnp.concatenate([jnp.ones_like(q[:1]), q[:-1]], axis=0)
-    passed_at = q_before - q
-    h = through(passed_at / middle)
-    h_sq = through(passed_at / middle**2)
-    log_pass = jnp.log1p(-jnp.minimum(q, 1.0 - 1e-7))
-    return h, h_sq, log_pass, q
-
-
-def _weights(log_pass, params: PopulationParams, grid: TypeGrid):
-    """Survivor shares ``w_l(t)``, ``(K, S, L)``, normalised per level."""
-    dtype = log_pass.dtype
-    n_levels = log_pass.shape[-1]
-    _, w_nodes = grid.skill_nodes()
-    earlier = jnp.asarray(np.triu(np.ones((n_levels, n_levels)), 1), dtype=dtype)
-    log_surv = log_pass @ earlier
-    pmf = _persistence(params, grid)
-    log_w0 = (
-        jnp.log(jnp.maximum(pmf, 1e-30)).astype(dtype)[:, None]
-        + jnp.log(jnp.asarray(w_nodes, dtype=dtype))[None, :]
-    )
-    log_w = log_w0[:, :, None] + log_surv
-    return jax.nn.softmax(log_w, axis=(0, 1))
-
-
-def _churn(p_fail_out, params: PopulationParams):
-    """``churn_l = F_l + (1 - F_l) alpha / (alpha + beta + l - 1)`` (``typegrid``'s docstring)."""
-    alpha, beta = boredom_params(params.boredom_mean, params.boredom_concentration)
-    boredom = alpha / (alpha + beta + jnp.arange(p_fail_out.shape[0], dtype=p_fail_out.dtype))
-    return p_fail_out + (1.0 - p_fail_out) * boredom
-
-
-@partial(jax.jit, static_argnames="grid")
-def mean_field_rates(d, params: PopulationParams, grid: TypeGrid = DEFAULT_GRID) -> dict:
-    """``pass_rate`` and ``churn_rate`` ``(L,)`` of difficulties ``d``, nothing solved: the
-    forward mean field on this module's layout and either kind of grid."""
-    h, _, log_pass, q = _per_type(d, params, grid)
-    w = _weights(log_pass, params, grid)
-    return {
-        "pass_rate": jnp.sum(w * h, axis=(0, 1)),
-        "churn_rate": _churn(jnp.sum(w * q, axis=(0, 1)), params),
-    }
 
 
 def cascade_terms(d, params: PopulationParams, grid: TypeGrid = DEFAULT_GRID) -> dict:
@@ -160,13 +67,13 @@ def cascade_terms(d, params: PopulationParams, grid: TypeGrid = DEFAULT_GRID) ->
 
     Returns ``pass_rate`` ``f``, ``pass_rate_sq``, ``p_fail_out``, ``slope`` (``D_l``) and the
     type-by-level factors ``A`` and ``B`` of the strict lower part, shapes ``(L,)`` and
-    ``(S * K, L)``. Differentiable.
+    ``(S * J, L)``. Differentiable.
     """
     ones = jnp.ones_like(d)
     (h, h_sq, log_pass, q), (dh, _, dlog_pass, _) = jax.jvp(
-        lambda x: _per_type(x, params, grid), (d,), (ones,)
+        lambda x: per_type_rates(x, params, grid), (d,), (ones,)
     )
-    w = _weights(log_pass, params, grid)
+    w = survivor_shares(log_pass, params, grid)
     f = jnp.sum(w * h, axis=(0, 1))
     n_types = h.shape[0] * h.shape[1]
     return {
@@ -185,8 +92,8 @@ def _logit(p):
 
 def _root_gap(d, params, target_logit, given, observed, grid):
     """``G(d)``: ``logit f_l - target_l`` where observed, ``d_l - given_l`` elsewhere."""
-    h, _, log_pass, _ = _per_type(d, params, grid)
-    f = jnp.sum(_weights(log_pass, params, grid) * h, axis=(0, 1))
+    h, _, log_pass, _ = per_type_rates(d, params, grid)
+    f = jnp.sum(survivor_shares(log_pass, params, grid) * h, axis=(0, 1))
     f = jnp.clip(f, 1e-7, 1.0 - 1e-7)
     return jnp.where(observed, _logit(f) - target_logit, d - given)
 
@@ -215,9 +122,9 @@ def _first_guess(params, target_logit, grid):
     one-level map read off a table of ``_GUESS_POINTS`` difficulties by interpolation."""
     dtype = target_logit.dtype
     table = jnp.linspace(-12.0, 16.0, _GUESS_POINTS, dtype=dtype)
-    h, _, _, _ = _per_type(table, params, grid)
+    h, _, _, _ = per_type_rates(table, params, grid)
     _, w_nodes = grid.skill_nodes()
-    pmf = _persistence(params, grid)
+    pmf = grid.persistence(params.persistence_median, params.persistence_sd)
     w0 = pmf.astype(dtype)[:, None, None] * jnp.asarray(w_nodes, dtype=dtype)[None, :, None]
     f = jnp.clip(jnp.sum(w0 * h, axis=(0, 1)), 1e-7, 1.0 - 1e-7)
     # f falls with d: interpolate d against -logit f, which rises.
@@ -295,5 +202,5 @@ def solve_cascade(
         "pass_rate_sq": terms["pass_rate_sq"],
         "p_fail_out": terms["p_fail_out"],
         "log_jacobian": jnp.where(observed, -jnp.log(jnp.maximum(-terms["slope"], 1e-30)), 0.0),
-        "churn_rate": _churn(terms["p_fail_out"], params),
+        "churn_rate": churn_rates(terms["p_fail_out"], params)[0],
     }

@@ -1,1 +1,0 @@
-"""Study: the population model with observed difficulties solved from pass rates."""
