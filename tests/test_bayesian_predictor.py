@@ -276,13 +276,11 @@ def test_position_trend_adds_the_standardised_slot_as_the_last_covariate(tmp_pat
     longer = model._standardise(np.vstack([raw, raw[:3]]))[:, -1]
     np.testing.assert_allclose(longer[:12], position)
     np.testing.assert_allclose(np.diff(longer), position[1] - position[0])
-    s = model.samples_
-    rebuilt = skill_scale(s["skill_sd"])[:, None] * (
-        s["difficulty_intercept"][:, None]
-        + s["difficulty_coef"] @ model._standardise(raw).T
-        + s["difficulty_sd"][:, None] * s["difficulty_eps"]
-    )
-    np.testing.assert_allclose(rebuilt, s["difficulty"], rtol=1e-4, atol=1e-4)
+    # Every level has telemetry, so every difficulty is solved: the trend moves the residuals
+    # (and the prior of new levels), not the fitted levels' rates.
+    latent = model.samples_["pass_rate_latent"]
+    telemetry = human["pass_rate"].to_numpy()
+    np.testing.assert_allclose(latent, np.broadcast_to(telemetry, latent.shape), atol=2e-4)
     loaded = load_model(save_model(model, tmp_path / "model"))
     assert loaded.coefficient_names_ == model.coefficient_names_
     pd.testing.assert_frame_equal(loaded.predict(features), model.predict(features))

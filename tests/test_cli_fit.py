@@ -22,7 +22,7 @@ def fitted(tmp_path_factory):
 def test_fit_writes_posterior_tables_diagnostics_plots_and_a_linking_report(fitted):
     root, _, _ = fitted
     out = root / "fit"
-    assert "residual scale kappa_0 100" in (out / "report.md").read_text()
+    assert "type grid 6 skills x 13 attempts (13 entries)" in (out / "report.md").read_text()
     for name in (
         "posterior.nc",
         "model.json",

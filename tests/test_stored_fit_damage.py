@@ -26,6 +26,7 @@ from tiny_fits import N_LEVELS, N_TELEMETRY, tiny_fit
 
 from sbi_churn.cli import main
 from sbi_churn.inference import arviz_compat as azc
+from sbi_churn.inference.model_store import FORMAT_VERSION
 from sbi_churn.tables.errors import SbiChurnError
 
 
@@ -254,7 +255,7 @@ def test_a_refit_replaces_the_folder_and_keeps_other_files(fit_copy, quick_fit):
     assert (fit / "pred" / "predictions.csv").read_text() == "level\n1\n"
     assert (fit / "ppc_levels.png").read_bytes() != b"stale plot of an older run"
     meta = json.loads((fit / "model.json").read_text())
-    assert meta["format"] == 2 and meta["posterior_sha256"] != ""
+    assert meta["format"] == FORMAT_VERSION and meta["posterior_sha256"] != ""
     assert (
         meta["posterior_sha256"] == hashlib.sha256((fit / "posterior.nc").read_bytes()).hexdigest()
     )
