@@ -26,10 +26,10 @@ The model is the current one: every level observed, so NUTS samples the global p
 ``TypeGrid(--n-skill, --max-failures, --exact-attempts)``, small by default (6 skills x 13
 attempts, exact) to keep a replication cheap; simulation and fit share it. ``--seeds`` runs the
 listed seeds instead of ``1000..1000 + replications - 1`` (to look at chosen fits; use another
-``--out``). The committed ranks under ``benchmarks/results/sbc_population*`` and
-``benchmarks/results/sbc_pilot*/`` are of the model before (a learned pass precision and
-sampled residuals; their columns include ``pass_precision``): this script refuses to add rows
-to them, so a new run goes to another ``--out`` or starts over after they are moved away.
+``--out``). The ranks of the model before this one (a learned pass precision and sampled
+residuals) are kept in ``benchmarks/results/sbc_before_solved/`` and
+``benchmarks/results/sbc_pilot*/``; this script refuses to add rows to a table of those (its
+columns include ``pass_precision``).
 
 The samplers run with numpyro's progress-bar loop, its bars switched off (``TQDM_DISABLE``):
 without a progress bar, numpyro 0.22's ``MCMC.run`` compiles its sampling loop anew on every
