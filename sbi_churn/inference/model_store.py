@@ -160,7 +160,7 @@ def write_model_files(predictor: Any, folder: str | Path, *, arviz_obj: Any = No
     meta = {
         "format": FORMAT_VERSION,
         "class": f"{type(predictor).__module__}.{type(predictor).__qualname__}",
-        "params": _stored_params(predictor),
+        "params": predictor.get_params(),
         "feature_names": names,
         "num_chains": int(predictor.mcmc_.num_chains),
         "posterior_sha256": _sha256(folder / "posterior.nc"),
@@ -188,11 +188,6 @@ def _sha256(path: Path) -> str:
         for block in iter(lambda: handle.read(1 << 20), b""):
             digest.update(block)
     return digest.hexdigest()
-
-
-def _stored_params(predictor: Any) -> dict:
-    """Constructor parameters that rebuild this fit."""
-    return predictor.get_params()
 
 
 def load_model(directory: str | Path) -> Any:

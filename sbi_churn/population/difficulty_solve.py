@@ -94,7 +94,11 @@ def _root_gap(d, params, target_logit, given, observed, grid):
     """``G(d)``: ``logit f_l - target_l`` where observed, ``d_l - given_l`` elsewhere."""
     h, _, log_pass, _ = per_type_rates(d, params, grid)
     f = jnp.sum(survivor_shares(log_pass, params, grid) * h, axis=(0, 1))
-    f = jnp.clip(f, 1e-7, 1.0 - 1e-7)
+    return _gap(jnp.clip(f, 1e-7, 1.0 - 1e-7), d, target_logit, given, observed)
+
+
+def _gap(f, d, target_logit, given, observed):
+    """The root equations at pass rates ``f`` (clipped inside (0, 1)) and difficulties ``d``."""
     return jnp.where(observed, _logit(f) - target_logit, d - given)
 
 
@@ -106,8 +110,7 @@ def _gap_jacobian(d, params, target_logit, given, observed, grid):
     lower = jnp.tril(terms["A"].T @ terms["B"], -1) + jnp.diag(terms["slope"])
     scaled = lower / (f * (1.0 - f))[:, None]
     m = jnp.where(observed[:, None], scaled, jnp.eye(n, dtype=d.dtype))
-    gap = jnp.where(observed, _logit(f) - target_logit, d - given)
-    return gap, m
+    return _gap(f, d, target_logit, given, observed), m
 
 
 @partial(jax.custom_vjp, nondiff_argnums=(4,))
