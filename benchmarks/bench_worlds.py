@@ -391,13 +391,6 @@ def run_world(name: str, args: argparse.Namespace) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    # One XLA host device per chain, before JAX starts its backend (the predictor's own
-    # setting comes too late when a world's simulation has already started it).
-    flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_force_host_platform_device_count" not in flags:
-        os.environ["XLA_FLAGS"] = (
-            f"{flags} --xla_force_host_platform_device_count={max(1, args.chains)}"
-        ).strip()
     from tqdm.auto import tqdm
 
     code = code_hash()

@@ -49,3 +49,25 @@ def test_the_readme_main_job_runs_on_the_bundled_benchmark(tmp_path):
     )
     assert "| bayesian |" in result.output and "| baseline |" in result.output
     assert (tmp_path / "report.md").is_file() and (tmp_path / "forecast.png").is_file()
+
+
+def test_the_readme_and_getting_started_quote_the_recorded_main_job():
+    """The main job's figures quoted in the README and the getting-started page are those of
+    its recorded run, ``benchmarks/results/main_job.txt`` (wall time, fit time, scores)."""
+    import re
+
+    record = (ROOT / "benchmarks" / "results" / "main_job.txt").read_text()
+    row = next(line for line in record.splitlines() if line.strip().startswith("| bayesian |"))
+    _, pass_mse, churn_mse, pass_cover, churn_cover, fit_s = (
+        cell.strip() for cell in row.strip().strip("|").split("|")
+    )
+    wall_s = re.search(r"report\.html \(.*\) in (\d+) s\.", record).group(1)
+    readme = (ROOT / "README.md").read_text()
+    guide = (ROOT / "docs" / "getting-started.md").read_text()
+    for text in (readme, guide):
+        assert f"took {wall_s} s" in text
+        assert f"{fit_s} s for the Bayesian fit" in text
+    churn = f"{float(churn_mse):.2e}".replace("e-0", "e-")
+    assert pass_mse in guide and churn in guide
+    assert f"{pass_cover.rstrip('%')} % of the pass rates" in guide
+    assert f"{churn_cover.rstrip('%')} % of the churn rates" in guide

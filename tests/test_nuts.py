@@ -40,3 +40,53 @@ def test_compiled_code_is_reclaimed_only_near_the_memory_map_limit(monkeypatch):
 
     monkeypatch.setattr(builtins, "open", no_proc)
     assert reclaim_compiled_code(0.0) is False and cleared == [True]
+
+
+def test_auto_chain_method_batches_several_chains_and_runs_one_alone():
+    from sbi_churn.predictors.nuts import choose_chain_method
+
+    assert choose_chain_method(4) == "vectorized"
+    assert choose_chain_method(1) == "sequential"
+    assert choose_chain_method(4, "sequential") == "sequential"
+
+
+def _gaussian_model(y=None):
+    import numpyro
+    import numpyro.distributions as dist
+
+    mu = numpyro.sample("mu", dist.Normal(0.0, 10.0))
+    log_s = numpyro.sample("log_s", dist.Normal(0.0, 1.0))
+    tau = numpyro.sample("tau", dist.LogNormal(0.0, 1.0).expand([2]).to_event(1))
+    numpyro.sample("y", dist.Normal(mu, 0.1), obs=y)
+    numpyro.sample("z", dist.Normal(log_s, 0.5), obs=0.3)
+    del tau
+
+
+def test_mode_start_finds_the_mode_and_its_laplace_variances():
+    import numpy as np
+
+    from sbi_churn.predictors.nuts_start import mode_start
+
+    start = mode_start(_gaussian_model, {"y": 2.0}, seed=0, dense_blocks=False)
+    mode = start.by_site(start.mode)
+    variance = start.by_site(start.variance)
+    # mu: posterior N(2 * 100 / (100 + 0.01) ...) ~ N(2.0, 0.1^2); log_s: precision 1 + 4.
+    np.testing.assert_allclose(mode["mu"], 2.0, atol=1e-3)
+    np.testing.assert_allclose(variance["mu"], 0.01, rtol=0.02)
+    np.testing.assert_allclose(mode["log_s"], 0.3 * 4 / 5, atol=1e-3)
+    np.testing.assert_allclose(variance["log_s"], 1 / 5, rtol=0.02)
+    # tau (log scale, unconstrained) has curvature 1 of its own: kept at unit scale.
+    np.testing.assert_allclose(variance["tau"], [1.0, 1.0], rtol=0.02)
+    assert start.converged and start.inverse_mass.shape == (4,)
+    starts = start.starts(3, seed=1)
+    assert starts["tau"].shape == (3, 2) and starts["mu"].shape == (3,)
+    assert not np.allclose(starts["mu"][0], starts["mu"][1])
+    assert start.starts(1, seed=1)["tau"].shape == (2,)
+
+
+def test_mode_start_gives_the_mass_blocks_numpyro_asks_for():
+    from sbi_churn.predictors.nuts_start import mode_start
+
+    start = mode_start(_gaussian_model, {"y": 2.0}, seed=0, dense_blocks=[("mu", "tau")])
+    assert set(start.inverse_mass) == {("mu", "tau"), ("log_s",)}
+    assert start.inverse_mass[("mu", "tau")].shape == (3,)

@@ -54,11 +54,13 @@ from .design import ReleasedDesign
 from .nuts import (
     StuckChainWarning,
     choose_chain_method,
+    mass_structure,
     nuts_sampler,
     reclaim_compiled_code,
     rerun_stuck_chains,
     run_chains,
 )
+from .nuts_start import mode_start
 from .settings import SamplerSettings
 
 __all__ = [
@@ -215,19 +217,36 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         rerun once, ``rerun_chains_``, ``stuck_chains_``)."""
         import jax
 
+        from ..population.bayes_model import population_model
+
+        self.start_ = mode_start(
+            population_model,
+            self.model_kwargs_,
+            seed=self.seed,
+            dense_blocks=mass_structure(self.dense_mass),
+        )
         self.mcmc_ = self._sampler(
-            self.num_warmup, self.num_samples, self.num_chains, self.chain_method_
+            self.num_warmup,
+            self.num_samples,
+            self.num_chains,
+            self.chain_method_,
+            self.start_.inverse_mass,
         )
         key = jax.random.PRNGKey(self.seed)
-        self.draws_, self.sample_stats_ = run_chains(self.mcmc_, key, self.model_kwargs_)
+        self.draws_, self.sample_stats_ = run_chains(
+            self.mcmc_, key, self.model_kwargs_, self.start_.starts(self.num_chains, self.seed)
+        )
         self.rerun_chains_, self.stuck_chains_ = [], []
         if self.num_samples > 1:  # one draw a chain cannot tell a stuck chain
             self.rerun_chains_, self.stuck_chains_ = rerun_stuck_chains(
                 self.draws_,
                 self.sample_stats_,
-                lambda: self._sampler(self.num_warmup, self.num_samples, 1, "sequential"),
+                lambda: self._sampler(
+                    self.num_warmup, self.num_samples, 1, "sequential", self.start_.inverse_mass
+                ),
                 key,
                 self.model_kwargs_,
+                lambda chain: self.start_.starts(1, self.seed + 1 + chain),
             )
 
     def _finish(self) -> None:
@@ -235,8 +254,11 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         self.samples_ = {k: v.reshape(-1, *v.shape[2:]) for k, v in self.draws_.items()}
         self._complete_latent_rates(self.features_fit_)
 
-    def _sampler(self, warmup: int, draws: int, chains: int, chain_method: str) -> Any:
-        """An unrun ``numpyro.infer.MCMC`` of NUTS on the population model."""
+    def _sampler(
+        self, warmup: int, draws: int, chains: int, chain_method: str, inverse_mass: Any = None
+    ) -> Any:
+        """An unrun ``numpyro.infer.MCMC`` of NUTS on the population model, its warm-up from
+        ``inverse_mass`` (identity if None)."""
         from ..population.bayes_model import population_model
 
         return nuts_sampler(
@@ -249,6 +271,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
             target_accept=self.target_accept,
             max_tree_depth=self.max_tree_depth,
             progress_bar=self.progress_bar,
+            inverse_mass=inverse_mass,
         )
 
     def _complete_latent_rates(self, raw: np.ndarray) -> None:

@@ -1,7 +1,7 @@
 """NUTS for the population model: the sampler, how its chains run here, stuck-chain reruns.
 
 :func:`nuts_sampler` builds NumPyro's ``MCMC`` of NUTS with the predictor's settings (mass
-matrix structure, target acceptance, tree depth, prior-median starts); :func:`run_chains` runs
+matrix structure, target acceptance, tree depth, starts); :func:`run_chains` runs
 it and copies draws and statistics off the devices; :func:`rerun_stuck_chains` samples again,
 once, each chain that never moved. :func:`choose_chain_method` picks how the chains share
 this machine's cores and :func:`reclaim_compiled_code` keeps a process that fits many models
@@ -10,7 +10,6 @@ below Linux's memory-map limit.
 
 from __future__ import annotations
 
-import os
 import warnings
 from collections.abc import Callable
 from typing import Any
@@ -68,29 +67,19 @@ def reclaim_compiled_code(fraction: float = 0.5) -> bool:
 
 
 def choose_chain_method(num_chains: int, requested: str = "auto") -> str:
-    """How to run ``num_chains`` NUTS chains here.
+    """How to run ``num_chains`` NUTS chains: ``requested``, or for ``"auto"`` one chain
+    ``"sequential"`` and several ``"vectorized"`` (all chains in one batched computation).
 
-    ``"parallel"`` (one XLA host device per chain, both cores busy) needs
-    ``--xla_force_host_platform_device_count`` before JAX starts its backend; if the backend
-    is not up yet we set it, otherwise we fall back to ``"vectorized"`` (all chains in one
-    batched computation on one device), which beats ``"sequential"`` on a small machine.
+    Why not ``"parallel"`` (one XLA host device per chain): on this 2-core machine it was
+    slower (a 4-chain fit of the bundled forecast, 150 + 250 draws: 253 s against 175 s
+    vectorized) and its memory grows through the warm-up, to 9.5 GB against 2.5 GB, and to
+    17.7 GB in a 250 + 250 fit (``docs/concepts/predictors.md``). With a warm-up started at
+    the posterior mode (:mod:`~sbi_churn.predictors.nuts_start`) the chains' trees are of
+    about one size, so a batched step waits little for its slowest chain.
     """
     if requested != "auto":
         return requested
-    if num_chains == 1:
-        return "sequential"
-    import jax
-    from jax._src import xla_bridge
-
-    if not xla_bridge.backends_are_initialized():
-        flags = os.environ.get("XLA_FLAGS", "")
-        if "xla_force_host_platform_device_count" not in flags:
-            os.environ["XLA_FLAGS"] = (
-                f"{flags} --xla_force_host_platform_device_count={num_chains}".strip()
-            )
-    if jax.local_device_count() >= num_chains:
-        return "parallel"
-    return "vectorized"
+    return "sequential" if num_chains == 1 else "vectorized"
 
 
 def nuts_sampler(
@@ -104,19 +93,24 @@ def nuts_sampler(
     target_accept: float,
     max_tree_depth: int,
     progress_bar: bool,
+    inverse_mass: Any = None,
 ) -> Any:
     """An unrun ``numpyro.infer.MCMC`` of NUTS on ``model``: ``chains`` chains of ``warmup``
     warm-up and ``draws`` kept draws, run by ``chain_method``; ``dense_mass`` as
-    :func:`mass_structure` reads it."""
+    :func:`mass_structure` reads it, the warm-up starting from ``inverse_mass`` (NumPyro's
+    form, e.g. :attr:`~sbi_churn.predictors.nuts_start.NutsStart.inverse_mass`; identity
+    if None)."""
     from numpyro.infer import MCMC, NUTS, init_to_median
 
     kernel = NUTS(
         model,
         dense_mass=mass_structure(dense_mass),
+        inverse_mass_matrix=inverse_mass,
         target_accept_prob=target_accept,
         max_tree_depth=max_tree_depth,
-        # Prior medians (eps = 0) start every chain in the bulk; NumPyro's default,
-        # uniform on (-2, 2) unconstrained, starts precisions at e^-2 and wastes warm-up.
+        # Without explicit starts (run_chains' init_params): prior medians start every chain
+        # in the bulk; NumPyro's default, uniform on (-2, 2) unconstrained, starts precisions
+        # at e^-2 and wastes warm-up.
         init_strategy=init_to_median(num_samples=15),
     )
     return MCMC(
@@ -129,24 +123,33 @@ def nuts_sampler(
     )
 
 
-def run_chains(mcmc: Any, key: Any, model_kwargs: dict) -> tuple[dict, dict]:
-    """Run ``mcmc`` from ``key`` on the model's arguments: ``(draws, statistics)`` as numpy
-    arrays ``(n_chains, n_draws, ...)``, statistics those of :data:`EXTRA_FIELDS`."""
-    mcmc.run(key, extra_fields=EXTRA_FIELDS, **model_kwargs)
+def run_chains(
+    mcmc: Any, key: Any, model_kwargs: dict, init_params: dict | None = None
+) -> tuple[dict, dict]:
+    """Run ``mcmc`` from ``key`` on the model's arguments, from ``init_params`` (unconstrained,
+    by site) if given: ``(draws, statistics)`` as numpy arrays ``(n_chains, n_draws, ...)``,
+    statistics those of :data:`EXTRA_FIELDS`."""
+    mcmc.run(key, extra_fields=EXTRA_FIELDS, init_params=init_params, **model_kwargs)
     draws = to_host(mcmc.get_samples(group_by_chain=True))
     return draws, to_host(mcmc.get_extra_fields(group_by_chain=True))
 
 
 def rerun_stuck_chains(
-    draws: dict, stats: dict, one_chain: Callable[[], Any], key: Any, model_kwargs: dict
+    draws: dict,
+    stats: dict,
+    one_chain: Callable[[], Any],
+    key: Any,
+    model_kwargs: dict,
+    new_start: Callable[[int], dict | None] = lambda chain: None,
 ) -> tuple[list[int], list[int]]:
     """Rerun, once each, the chains that did not move, from a new start; ``(rerun, stuck)``.
 
     A chain whose every kept draw of the global parameters is the same had its step size
     collapse in warm-up (its start lay where the sampler could not move), so it is no sample.
     It is sampled again by a fresh one-chain sampler ``one_chain()`` with its own key
-    (``key`` folded with ``1 + chain``, so a new prior-median start), and its draws and
-    statistics replace the old ones in ``draws`` and ``stats``, in place. Returns the chains
+    (``key`` folded with ``1 + chain``, and a new start), and its draws and
+    statistics replace the old ones in ``draws`` and ``stats``, in place; ``new_start(chain)``
+    gives its starting values (None: the prior medians). Returns the chains
     rerun and those still stuck after it (the diagnostics name them), and warns
     (:class:`StuckChainWarning`) when any was rerun.
     """
@@ -164,7 +167,7 @@ def rerun_stuck_chains(
     n = next(iter(draws.values())).shape[0]
     for chain in stuck:
         new_draws, new_stats = run_chains(
-            one_chain(), jax.random.fold_in(key, 1 + chain), model_kwargs
+            one_chain(), jax.random.fold_in(key, 1 + chain), model_kwargs, new_start(chain)
         )
         for store, new in ((draws, new_draws), (stats, new_stats)):
             for name, values in new.items():
