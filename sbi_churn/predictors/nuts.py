@@ -70,12 +70,9 @@ def choose_chain_method(num_chains: int, requested: str = "auto") -> str:
     """How to run ``num_chains`` NUTS chains: ``requested``, or for ``"auto"`` one chain
     ``"sequential"`` and several ``"vectorized"`` (all chains in one batched computation).
 
-    Why not ``"parallel"`` (one XLA host device per chain): on this 2-core machine it was
-    slower (a 4-chain fit of the bundled forecast, 150 + 250 draws: 253 s against 175 s
-    vectorized) and its memory grows through the warm-up, to 9.5 GB against 2.5 GB, and to
-    17.7 GB in a 250 + 250 fit (``docs/concepts/predictors.md``). With a warm-up started at
-    the posterior mode (:mod:`~sbi_churn.predictors.nuts_start`) the chains' trees are of
-    about one size, so a batched step waits little for its slowest chain.
+    Why not ``"parallel"`` (one XLA host device per chain): on this 2-core CPU its memory grows
+    through the warm-up, several times what batched chains need (measurements in
+    ``docs/concepts/predictors.md``).
     """
     if requested != "auto":
         return requested

@@ -72,14 +72,18 @@ class NutsStart:
         points = self.mode[None] + np.sqrt(self.variance)[None] * rng.normal(
             size=(chains, self.mode.size)
         )
-        init = jax.vmap(self.unravel)(jnp.asarray(points, dtype=jnp.float32))
+        init = jax.vmap(self.unravel)(jnp.asarray(points))
         return {k: (v if chains > 1 else v[0]) for k, v in init.items()}
 
     def by_site(self, flat: np.ndarray) -> dict[str, np.ndarray]:
         """A flat vector of the unconstrained coordinates (``mode``, ``variance``) by site."""
-        import jax.numpy as jnp
+        return _by_site(self.unravel, flat)
 
-        return {k: np.asarray(v) for k, v in self.unravel(jnp.asarray(flat)).items()}
+
+def _by_site(unravel: Callable, flat: np.ndarray) -> dict[str, np.ndarray]:
+    import jax.numpy as jnp
+
+    return {k: np.asarray(v) for k, v in unravel(jnp.asarray(flat)).items()}
 
 
 def mode_start(
@@ -133,12 +137,11 @@ def mode_start(
     curvature = np.where(np.isfinite(curvature), curvature, _CURVATURE_RANGE[0])
     variance = 1.0 / np.clip(curvature, *_CURVATURE_RANGE)
 
-    by_site = {k: np.asarray(v) for k, v in unravel(jnp.asarray(variance, dtype=dtype)).items()}
     return NutsStart(
         mode=mode,
         variance=variance,
         unravel=unravel,
-        inverse_mass=_inverse_mass(by_site, dense_blocks),
+        inverse_mass=_inverse_mass(_by_site(unravel, variance), dense_blocks),
         converged=bool(result.success),
         evaluations=evaluations,
     )
