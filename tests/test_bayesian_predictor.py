@@ -130,7 +130,8 @@ def test_observed_difficulties_are_solved_and_the_others_are_regression_plus_res
     telemetry = human.set_index("level").pass_rate.to_numpy()[observed]
     latent = s["pass_rate_latent"][:, observed]
     np.testing.assert_allclose(latent, np.broadcast_to(telemetry, latent.shape), atol=2e-4)
-    assert s["difficulty_free"].shape[1] == len(HELD_OUT)
+    # Level 30, after the last observed one, is not sampled: its residual is a prior draw.
+    assert s["difficulty_free"].shape[1] == len(HELD_OUT) - 1
     assert not {"difficulty_scaled", "pass_precision"} & set(s)
 
 
@@ -140,6 +141,8 @@ def test_latent_rates_cover_the_levels_after_the_last_observed_one(fitted):
     model, _, _, _ = fitted
     s = model.samples_
     assert s["pass_rate_latent"].shape == s["churn_rate_latent"].shape == s["difficulty"].shape
+    prior = s["difficulty_eps"][:, -1]  # drawn after sampling, one per draw
+    assert abs(prior.mean()) < 0.3 and 0.75 < prior.std() < 1.25
     for i in (0, len(s["difficulty_sd"]) - 1):
         params = population_params({k: s[k][i] for k in POPULATION_SITES})
         rates = level_rates(s["difficulty"][i], params, GRID)

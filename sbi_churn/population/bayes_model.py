@@ -45,15 +45,16 @@ for it, every level at once). The density of the observation is then the change 
 with ``r*_l`` the residual whose mean-field pass rate is the observed one and ``s_l = sigma_l
 |dr_l / dpass_l|`` the sampling noise carried to the residual scale (first order in
 ``sigma_l``, at most ``0.5 / sqrt(n_l)``; exact without a player count). So NUTS moves in the
-globals alone (and the levels without telemetry, sampled non-centred as ``eps_l ~ Normal(0,
-1)``, site ``difficulty_free``), and a change of a global that every observed level's
-difficulty must follow (a shift of skill or persistence) costs it nothing: the difficulties
-follow exactly. The residual is integrated out of this density, but it is conditional on the
-earlier levels' telemetry (their solved difficulties set who reaches level ``l``), so leaving
-one level out would change every later level's factor too: PSIS-LOO on these factors is not
-leave-one-level-out, and the fits compare models by the future-levels split instead.
-``difficulty_eps`` records ``r_l / sd_d`` for every level, for an observed level at the
-posterior mean of ``r_l`` given the globals, ``r*_l sd_d^2 / (sd_d^2 + s_l^2)``.
+globals alone (and the levels without telemetry before the last observed one, sampled
+non-centred as ``eps_l ~ Normal(0, 1)``, site ``difficulty_free``; the levels after it are not
+in the model, since nothing observed depends on them), and a change of a global that every
+observed level's difficulty must follow (a shift of skill or persistence) costs it nothing: the
+difficulties follow exactly. The residual is integrated out of this density, but it is
+conditional on the earlier levels' telemetry (their solved difficulties set who reaches level
+``l``), so leaving one level out would change every later level's factor too: PSIS-LOO on these
+factors is not leave-one-level-out, and the fits compare models by the future-levels split
+instead. ``difficulty_eps`` records ``r_l / sd_d`` for every modelled level, for an observed
+level at the posterior mean of ``r_l`` given the globals, ``r*_l sd_d^2 / (sd_d^2 + s_l^2)``.
 
 Without observed pass rates (``pass_rate=None``: prior or posterior predictive draws) every
 level is sampled non-centred (``difficulty_free``) and the observations are drawn from the
@@ -225,9 +226,10 @@ def population_model(
     grid:
         The type grid of the mean field.
 
-    With telemetry the latent sites cover the levels through the last observed one: a level's
-    rates depend on it and the levels before it only, so the later ones cannot change the
-    likelihood (the predictor computes them after sampling).
+    With telemetry every per-level site covers the levels through the last observed one: a
+    level's rates depend on it and the levels before it only, so the later ones cannot change
+    the likelihood and their posterior is their prior (the predictor draws their residuals and
+    computes their rates after sampling, so NUTS does not spend its adaptation on them).
     """
     features = jnp.asarray(features)
     n_levels, n_features = features.shape
@@ -268,20 +270,23 @@ def population_model(
             numpyro.sample("churn_rate_obs", churn_distribution(churn_mean[at], kappa, n))
         return
 
-    observed = np.zeros(n_levels, dtype=bool)
+    # Only the levels through the last observed one: a later level cannot change the
+    # likelihood, so its posterior is its prior (the predictor draws it after sampling).
+    through = int(at.max()) + 1
+    observed = np.zeros(through, dtype=bool)
     observed[at] = True
     free = np.flatnonzero(~observed)
-    given = jnp.zeros(n_levels, dtype=mean_d.dtype)
-    eps = jnp.zeros(n_levels, dtype=mean_d.dtype)
-    if free.size:  # the levels after the last observed too: their posterior is their prior
+    mean_d = mean_d[:through]
+    given = jnp.zeros(through, dtype=mean_d.dtype)
+    eps = jnp.zeros(through, dtype=mean_d.dtype)
+    if free.size:
         with numpyro.plate("free_level", free.size):
             eps_free = numpyro.sample("difficulty_free", dist.Normal(0.0, 1.0))
         given = given.at[free].set(scale * (mean_d[free] + sd_d * eps_free))
         eps = eps.at[free].set(eps_free)
     # jnp, not numpy: MCMC(jit_model_args=True) passes the data traced (the SBC benchmark).
-    target = jnp.full(n_levels, 0.5, dtype=mean_d.dtype).at[at].set(pass_rate)
-    through = int(at.max()) + 1
-    rates = solve_cascade(target[:through], observed[:through], given[:through], population, grid)
+    target = jnp.full(through, 0.5, dtype=mean_d.dtype).at[at].set(pass_rate)
+    rates = solve_cascade(target, observed, given, population, grid)
 
     # The observed pass rates: the change of variables from the residual (module docstring).
     resid = rates["difficulty"][at] / scale - mean_d[at]
@@ -294,8 +299,7 @@ def population_model(
     numpyro.deterministic("pass_rate_log_density", log_density)
     eps = eps.at[at].set(resid * sd_d / spread2)  # E[r_l | globals] / sd_d
     numpyro.deterministic("difficulty_eps", eps)
-    difficulty = given.at[:through].set(rates["difficulty"])
-    numpyro.deterministic("difficulty", difficulty)
+    numpyro.deterministic("difficulty", rates["difficulty"])
     numpyro.deterministic("pass_rate_latent", rates["pass_rate"])
     numpyro.deterministic("pass_rate_sq_latent", rates["pass_rate_sq"])
     churn_mean = numpyro.deterministic("churn_rate_latent", rates["churn_rate"])

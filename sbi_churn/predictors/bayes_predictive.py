@@ -59,7 +59,8 @@ class PredictiveMixin:
     # -- draws of the rates -----------------------------------------------------------------
 
     def _latent(self, raw: np.ndarray, eps: np.ndarray, index: np.ndarray) -> dict:
-        """Mean-field rates per draw for features ``raw`` ``(L, F)`` and residuals ``eps``."""
+        """Difficulty and mean-field rates per draw for features ``raw`` ``(L, F)`` and
+        residuals ``eps``."""
         from ..population.bayes_model import POPULATION_SITES, population_params, skill_scale
         from ..population.typegrid import PopulationParams
 
@@ -81,7 +82,8 @@ class PredictiveMixin:
             rates = batched(flat_d[part], chunk)
             for key in out:
                 out[key].append(np.asarray(rates[key], dtype=float))
-        return {k: np.concatenate(v).reshape(d.shape) for k, v in out.items()}
+        latent = {k: np.concatenate(v).reshape(d.shape) for k, v in out.items()}
+        return {"difficulty": d, **latent}
 
     def _players(self, source: np.ndarray) -> np.ndarray | None:
         """Players per row: observed where known, else interpolated in log over positions."""

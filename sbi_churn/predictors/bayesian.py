@@ -24,15 +24,16 @@ Fitted state (scikit-learn style, trailing underscore):
 ``observed_levels_``, ``observed_``
     levels with telemetry and their Human rows (``pass_rate``, ``churn_rate``, ``players``).
 
-Predictions for a sequence: each level that is a level of the fitted sequence (same position and
-same features) keeps its posterior ``difficulty_eps`` draws; any other level (appended, inserted,
-or with changed features) gets fresh ``eps ~ N(0, 1)`` draws, so its interval widens by exactly
-the difficulty that features do not explain. Levels of the fitted sequence without telemetry are
-sampled in the fit with the rest; their posterior is their prior, updated only by what the
-survivors at later levels say. A level with telemetry has no sampled residual: its difficulty
-is solved from its pass rate in every draw (the model's docstring). Intervals are posterior
-predictive intervals of the *observed* rates (likelihood noise included); the mean-field
-rates are the ``*_latent`` columns.
+Predictions for a sequence: each level that is a level of the fitted sequence (same position
+and same features) keeps its posterior ``difficulty_eps`` draws; any other level (appended,
+inserted, or with changed features) gets fresh ``eps ~ N(0, 1)`` draws, so its interval widens
+by exactly the difficulty that features do not explain. Levels of the fitted sequence without
+telemetry are sampled in the fit with the rest, their posterior updated only by what the
+survivors at later levels say; those after the last level with telemetry are drawn from their
+prior after sampling (nothing observed depends on them). A level with telemetry has no sampled
+residual: its difficulty is solved from its pass rate in every draw (the model's docstring).
+Intervals are posterior predictive intervals of the *observed* rates (likelihood noise
+included); the mean-field rates are the ``*_latent`` columns.
 
 Why one module of some 450 lines: a third of it is the class docstring, which documents every
 constructor parameter; the sampler itself is :mod:`~sbi_churn.predictors.nuts`, the
@@ -275,27 +276,42 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         )
 
     def _complete_latent_rates(self, raw: np.ndarray) -> None:
-        """Mean-field rates of every fitted level, where sampling stopped at the last observed.
+        """Residuals and mean-field rates of every fitted level, where the model stopped at
+        the last observed one.
 
-        The model computes the rates only through the last level with telemetry (the later
-        ones cannot change the likelihood); the levels after it get theirs from each draw's
-        difficulty here, in one batched pass, so ``*_rate_latent`` cover the whole sequence.
+        The model covers the levels through the last one with telemetry (a later level cannot
+        change the likelihood, so its posterior is its prior). Here each draw gets fresh
+        ``difficulty_eps ~ N(0, 1)`` for the later levels (seeded by ``seed``) and their
+        difficulty and rates from one batched mean-field pass over the whole sequence, so
+        every per-level site covers the fitted sequence.
         """
-        if self.samples_["pass_rate_latent"].shape[-1] == len(raw):
+        through = self.draws_["difficulty_eps"].shape[-1]
+        if through == len(raw):
             return
         n_chains, per_chain = self.draws_["difficulty_sd"].shape[:2]
-        through = self.samples_["pass_rate_latent"].shape[-1]
+        rng = np.random.default_rng([self.seed, 3])
+        prior_eps = rng.standard_normal((n_chains, per_chain, len(raw) - through))
+        eps = np.concatenate([self.draws_["difficulty_eps"], prior_eps], axis=-1)
         index = np.arange(n_chains * per_chain).reshape(n_chains, per_chain)
-        latent = self._latent(raw, self.samples_["difficulty_eps"][index], index)
-        for name, values in latent.items():
-            # The sampled levels keep the model's own rates (an observed level's equals its
-            # telemetry exactly); the later ones come from the recomputed sequence.
-            fitted = self.draws_[f"{name}_latent"]
-            tail = values[..., through:].astype(fitted.dtype)
-            self.draws_[f"{name}_latent"] = np.concatenate([fitted, tail], axis=-1)
-            self.samples_[f"{name}_latent"] = self.draws_[f"{name}_latent"].reshape(
-                n_chains * per_chain, -1
-            )
+        latent = self._latent(raw, eps, index)
+        self.draws_["difficulty_eps"] = eps.astype(self.draws_["difficulty_eps"].dtype)
+        for name in (
+            "difficulty",
+            *(f"{k}_latent" for k in ("pass_rate", "pass_rate_sq", "churn_rate")),
+        ):
+            # The modelled levels keep the model's own values (an observed level's rate
+            # equals its telemetry exactly); the later ones come from the whole sequence.
+            fitted = self.draws_[name]
+            tail = latent[name.removesuffix("_latent")][..., through:].astype(fitted.dtype)
+            self.draws_[name] = np.concatenate([fitted, tail], axis=-1)
+        for name in (
+            "difficulty_eps",
+            "difficulty",
+            "pass_rate_latent",
+            "pass_rate_sq_latent",
+            "churn_rate_latent",
+        ):
+            self.samples_[name] = self.draws_[name].reshape(n_chains * per_chain, -1)
 
     def _model_kwargs(self, x_std: np.ndarray) -> dict[str, Any]:
         obs = self.observed_
