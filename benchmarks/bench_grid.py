@@ -4,7 +4,8 @@ For persistence medians of 5, 15, 44 and 150 failures (44 is the bundled forecas
 median), 168 levels of difficulties drawn once, it prints the largest error of the pass rate and
 the largest relative error of the churn rate of each grid (the skill nodes, and the attempt axis:
 ``8 x 41 exact`` is the former default, 8 nodes x 41 attempts one by one) against a fine one
-(32 skill nodes x 400 attempts, exact), and the cost of one gradient of the population model's
+(32 skill nodes x 400 attempts, exact; ``blocked 24``: exact up to 24 attempts, the former
+default, against 16 now), and the cost of one gradient of the population model's
 log density on the bundled forecast's data (134 levels with telemetry, F3P features) relative to
 the default grid, in the same process.
 
@@ -27,7 +28,13 @@ from sbi_churn.population.typegrid import DEFAULT_GRID, PopulationParams, TypeGr
 from sbi_churn.predictors.design import ReleasedDesign
 from sbi_churn.virtual_humans import BUNDLED_DIR
 
-GRIDS = [TypeGrid(8, 40, exact_attempts=41), TypeGrid(6, 399), DEFAULT_GRID, TypeGrid(12, 399)]
+GRIDS = [
+    TypeGrid(8, 40, exact_attempts=41),
+    TypeGrid(6, 399),
+    DEFAULT_GRID,
+    TypeGrid(8, 399, exact_attempts=24),
+    TypeGrid(12, 399),
+]
 FINE = TypeGrid(32, 399, exact_attempts=400)
 
 
@@ -79,6 +86,8 @@ def main() -> None:
     print("grid                persistence  pass max err  churn max rel err  gradient / default")
     for grid in GRIDS:
         exact = "exact" if grid.exact_attempts > grid.max_failures else "blocked"
+        if exact == "blocked" and grid.exact_attempts != DEFAULT_GRID.exact_attempts:
+            exact = f"blocked {grid.exact_attempts}"
         name = f"{grid.n_skill} x {grid.n_attempts} {exact}"
         for persistence in (5.0, 15.0, 44.0, 150.0):
             pass_err, churn_err = rate_errors(grid, d, persistence)

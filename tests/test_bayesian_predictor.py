@@ -323,7 +323,7 @@ def test_sampler_settings_reach_the_predictor_whole_and_bad_ones_are_named():
     params = model.get_params()
     assert (params["num_chains"], params["num_warmup"], params["num_samples"]) == (2, 30, 20)
     assert (params["seed"], params["position_trend"]) == (3, True)
-    assert (params["n_skill"], params["max_failures"], params["exact_attempts"]) == (6, 12, 24)
+    assert (params["n_skill"], params["max_failures"], params["exact_attempts"]) == (6, 12, 16)
     assert "2 chains x (30 warm-up + 20 draws), seed 3" in sampler.describe()
     assert sampler.replace(seed=9).seed == 9
     for bad, name in (

@@ -64,8 +64,8 @@ def test_mean_field_rates_equal_player_simulation_within_4_mc_standard_errors(na
 
 @pytest.mark.parametrize("median", [5.0, 44.0, 150.0])
 def test_the_blocked_attempt_axis_is_within_2_percent_of_an_exact_400_attempt_axis(median):
-    # The default grid's 42 entries stand for 400 attempts; what that costs in accuracy, at
-    # persistence far beyond the exact part (24 attempts) too.
+    # The default grid's 35 entries stand for 400 attempts; what that costs in accuracy, at
+    # persistence far beyond the exact part (16 attempts) too.
     params = PopulationParams(1.0, 0.1, median, 0.8, 0.02, 40.0)
     d = np.linspace(-1.0, 2.0, 120) + np.random.default_rng(1).normal(0.0, 0.9, 120)
     exact = _mean_field(d, params, TypeGrid(8, 399, exact_attempts=400))
@@ -99,7 +99,7 @@ def test_persistence_pmf_is_a_distribution_with_the_requested_median():
 
 def test_retention_equals_mixture_of_type_survival_times_prior_boredom_factor():
     params = PopulationParams(1.0, 0.2, 6.0, 0.8, 0.03, 20.0)
-    grid = TypeGrid(n_skill=12, max_failures=30)
+    grid = TypeGrid(n_skill=12, max_failures=30, exact_attempts=31)  # exact, like the sum below
     d = _ladder(3, 0.0, 1.0)
     exact = _mean_field(d, params, grid)
     # Direct: sum over (s, m) of w0 prod_{j<=l} P_j(pass | s, m), times E[(1-b)^l] under

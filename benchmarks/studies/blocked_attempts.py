@@ -54,8 +54,9 @@ def difficulties() -> jnp.ndarray:
 
 CANDIDATES = {
     "uniform 8 x 40 (the old grid)": TypeGrid(8, 40, exact_attempts=41),
+    "blocked exact 16, to 400 (default)": TypeGrid(8, 399, exact_attempts=16),
     "blocked exact 20, to 400": TypeGrid(8, 399, exact_attempts=20),
-    "blocked exact 24, to 400 (default)": TypeGrid(8, 399, exact_attempts=24),
+    "blocked exact 24, to 400": TypeGrid(8, 399, exact_attempts=24),
     "blocked exact 30, to 400": TypeGrid(8, 399, exact_attempts=30),
 }
 """The attempt axes compared (the package's ``level_rates`` on each)."""

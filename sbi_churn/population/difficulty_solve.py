@@ -24,8 +24,8 @@ Every term comes from one pass of the mean field with a forward derivative, and 
 Jacobian from one matrix product, so a full Newton step on ``logit f_l(d) = logit p_l``
 (levels without telemetry: ``d_l = given_l``) is one mean-field pass and one triangular solve.
 It starts from the difficulty that gives ``p_l`` to the level-1 population (a table lookup),
-takes ``NEWTON_STEPS`` full steps and ``CHORD_STEPS`` more with the last Jacobian (median
-pass-rate gap 2e-7, worst 1.4e-4 over prior draws; ``benchmarks/results/solved_difficulties.txt``).
+takes ``NEWTON_STEPS`` full steps and ``CHORD_STEPS`` more with the last Jacobian (the
+accuracy each step buys: ``docs/concepts/predictors.md``).
 
 Derivatives: :func:`solve_difficulties` has a custom VJP from the implicit function theorem.
 With ``G(d, theta) = 0`` the root equations and ``M = dG/dd`` (lower triangular), a cotangent
@@ -56,7 +56,7 @@ __all__ = ["CHORD_STEPS", "NEWTON_STEPS", "cascade_terms", "solve_cascade", "sol
 
 NEWTON_STEPS = 2
 """Full Newton steps from the first guess."""
-CHORD_STEPS = 2
+CHORD_STEPS = 1
 """Then steps with the last full step's Jacobian (a forward pass each, no derivatives)."""
 _MAX_STEP = 2.0  # clip on one Newton step per level, in difficulty units
 _GUESS_POINTS = 64  # difficulties in the first guess's table

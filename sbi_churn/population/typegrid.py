@@ -26,7 +26,7 @@ attempt axis (``m`` failures tolerated reads entry ``m``), so one pass over a
 cap on persistence misstates churn wherever the population's persistence reaches it, so the axis
 runs to ``max_failures + 1`` attempts (400 by default) at the cost of a few dozen entries:
 entry ``j`` covers attempts ``(e_{j-1}, e_j]``, one attempt an entry up to ``exact_attempts``
-(24), then blocks whose sizes double every 3 blocks (the last one cut at ``max_failures + 1``).
+(16), then blocks whose sizes double every 3 blocks (the last one cut at ``max_failures + 1``).
 Within a block of ``b_j`` attempts the pass probability is held at that of its middle attempt
 ``c_j``, so
 
@@ -35,8 +35,8 @@ Within a block of ``b_j`` attempts the pass probability is held at that of its m
 and a player allowed ``n = m + 1`` attempts with ``e_{j-1} < n <= e_j`` is split between the
 block's two edges in proportion to where ``n`` falls in it (the mean number of attempts allowed
 is kept). With ``exact_attempts > max_failures`` every block is one attempt and all of this is
-the exact per-attempt sum. The default (8 skill nodes, 42 entries) misstates churn by at most
-1.3 % and pass rates by 2e-4 against an exact 8 x 400 grid for persistence medians 5-150
+the exact per-attempt sum. The default (8 skill nodes, 35 entries) misstates churn by at most
+2.2 % and pass rates by 4e-4 against an exact 8 x 400 grid for persistence medians 5-150
 (``benchmarks/results/blocked_attempts.txt``).
 
 Who plays level ``l``: the share of type ``(s, m, b)`` is ``w0 * prod_{j<l} S_j``. Because ``b``
@@ -133,7 +133,7 @@ class TypeGrid:
 
     n_skill: int = 8
     max_failures: int = 399
-    exact_attempts: int = 24
+    exact_attempts: int = 16
 
     def __post_init__(self) -> None:
         if self.n_skill < 2 or self.max_failures < 1 or self.exact_attempts < 1:
@@ -191,7 +191,7 @@ class TypeGrid:
         return jnp.asarray(self.edge_split(), dtype=pmf.dtype) @ pmf
 
     def describe(self) -> str:
-        """One line for a report, e.g. ``8 skills x 400 attempts (42 entries)``."""
+        """One line for a report, e.g. ``8 skills x 400 attempts (35 entries)``."""
         return f"{self.n_skill} skills x {self.n_attempts} attempts ({self.n_entries} entries)"
 
     def skill_nodes(self) -> tuple[np.ndarray, np.ndarray]:
@@ -201,7 +201,7 @@ class TypeGrid:
 
 
 DEFAULT_GRID = TypeGrid()
-"""The default grid: 8 skill nodes x 400 attempts in 42 entries."""
+"""The default grid: 8 skill nodes x 400 attempts in 35 entries."""
 
 
 def boredom_params(mean, concentration):
