@@ -89,4 +89,39 @@ def test_mode_start_gives_the_mass_blocks_numpyro_asks_for():
 
     start = mode_start(_gaussian_model, {"y": 2.0}, seed=0, dense_blocks=[("mu", "tau")])
     assert set(start.inverse_mass) == {("mu", "tau"), ("log_s",)}
-    assert start.inverse_mass[("mu", "tau")].shape == (3,)
+    assert start.inverse_mass[("mu", "tau")].shape == (3, 3)
+    assert start.inverse_mass[("log_s",)].shape == (1,)
+
+
+def _correlated_model():
+    import numpyro
+    import numpyro.distributions as dist
+
+    a = numpyro.sample("a", dist.Normal(0.0, 10.0))
+    b = numpyro.sample("b", dist.Normal(0.0, 10.0))
+    c = numpyro.sample("c", dist.Normal(0.0, 1.0))
+    numpyro.sample("sum", dist.Normal(a + b, 0.1), obs=1.0)
+    numpyro.sample("diff", dist.Normal(a - 0.5 * b, 0.2), obs=0.0)
+    numpyro.sample("alone", dist.Normal(c, 0.5), obs=0.2)
+
+
+def test_a_dense_block_starts_from_the_laplace_covariance():
+    # A Gaussian posterior: its Laplace covariance is exact, inv(A^T S^-1 A + prior precision)
+    # over (a, b), strongly correlated; c, outside the block, keeps its variance alone.
+    import numpy as np
+
+    from sbi_churn.predictors.nuts_start import mode_start
+
+    start = mode_start(_correlated_model, {}, seed=0, dense_blocks=[("a", "b")])
+    design = np.array([[1.0, 1.0], [1.0, -0.5]])
+    precision = design.T @ np.diag([1 / 0.1**2, 1 / 0.2**2]) @ design + np.eye(2) / 100
+    expected = np.linalg.inv(precision)
+    block = np.asarray(start.inverse_mass[("a", "b")])
+    np.testing.assert_allclose(block, expected, rtol=0.05, atol=2e-5)
+    np.testing.assert_allclose(start.inverse_mass[("c",)], [1 / (1 + 4)], rtol=0.02)
+    # The starts spread like that covariance: a and b move against each other.
+    starts = start.starts(400, seed=2)
+    spread = np.cov(np.stack([starts["a"], starts["b"]]))
+    assert spread[0, 1] / np.sqrt(spread[0, 0] * spread[1, 1]) < -0.5
+    diagonal = mode_start(_correlated_model, {}, seed=0, dense_blocks=False)
+    assert np.count_nonzero(diagonal.covariance - np.diag(np.diag(diagonal.covariance))) == 0

@@ -7,7 +7,9 @@ F3P features), in one process.
     python benchmarks/studies/sampler_start.py --warmup 150 --draws 250 --mass diagonal \
         --chains-on two-devices
 
-``--start mode`` (default) starts from :func:`sbi_churn.predictors.nuts_start.mode_start`,
+``--adapt step`` keeps the mode start's Laplace covariance as the mass matrix and adapts only
+the step size in the warm-up. ``--start mode`` (default) starts from
+:func:`sbi_churn.predictors.nuts_start.mode_start`,
 ``--start prior`` from NumPyro's prior medians with an identity mass. ``--chains-on``:
 ``vectorized`` (the package's default), ``devices`` (one XLA host device a chain, ``pmap``) or
 ``two-devices`` (two devices of two vectorized chains). One line of results is printed (append
@@ -32,6 +34,13 @@ def parse_args(argv=None):
     parser.add_argument("--draws", type=int, default=250)
     parser.add_argument("--mass", choices=("diagonal", "globals"), default="globals")
     parser.add_argument("--start", choices=("mode", "prior"), default="mode")
+    parser.add_argument(
+        "--adapt",
+        choices=("mass", "step"),
+        default="mass",
+        help="warm-up adapts the mass matrix and the step size, or the step size alone "
+        "(the mass stays the mode start's Laplace covariance)",
+    )
     parser.add_argument(
         "--chains-on", choices=("vectorized", "devices", "two-devices"), default="vectorized"
     )
@@ -67,6 +76,7 @@ def main(argv=None) -> int:
         population_model,
         dense_mass=blocks,
         inverse_mass_matrix=inverse_mass,
+        adapt_mass_matrix=args.adapt == "mass",
         target_accept_prob=0.85,
         max_tree_depth=8,
         init_strategy=init_to_median(num_samples=15),
@@ -89,30 +99,41 @@ def main(argv=None) -> int:
         chain_method=method[args.chains_on],
         progress_bar=False,
     )
-    mcmc.run(
+    fields = ("num_steps", "diverging")
+    mcmc.warmup(
         jax.random.PRNGKey(args.seed + 1),
         init_params=init_params,
-        extra_fields=("num_steps", "diverging"),
+        extra_fields=fields,
+        collect_warmup=True,
         **kwargs,
     )
+    warmup_steps = np.asarray(mcmc.get_extra_fields()["num_steps"]).mean()
+    total_steps = float(np.asarray(mcmc.get_extra_fields()["num_steps"]).sum())
+    warmup_s = time.perf_counter() - start_s
+    mcmc.run(mcmc.post_warmup_state.rng_key, extra_fields=fields, **kwargs)
     draws = jax.block_until_ready(mcmc.get_samples(group_by_chain=True))  # async dispatch
     stats = mcmc.get_extra_fields(group_by_chain=True)
+    total_steps += float(np.asarray(stats["num_steps"]).sum())  # every chain's, warm-up too
     fit_s = time.perf_counter() - start_s
-    rhat, bulk, tail = 0.0, np.inf, np.inf
+    rhat, bulk, tail, worst = 0.0, np.inf, np.inf, ""
     for site in GLOBAL_SITES:
         values = np.asarray(draws[site])
         values = values[..., None] if values.ndim == 2 else values
         for j in range(values.shape[-1]):
             rhat = max(rhat, float(az.rhat(values[..., j])))
-            bulk = min(bulk, float(az.ess(values[..., j], method="bulk")))
+            ess = float(az.ess(values[..., j], method="bulk"))
+            worst = site if ess < bulk else worst
+            bulk = min(bulk, ess)
             tail = min(tail, float(az.ess(values[..., j], method="tail")))
     peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
     print(
-        f"start {args.start}, mass {args.mass}, chains on {args.chains_on}, "
-        f"{args.warmup}+{args.draws}: fit {fit_s:.0f} s (start {mode_s:.0f} s), "
-        f"steps a draw {np.asarray(stats['num_steps']).mean():.1f}, "
+        f"start {args.start}, mass {args.mass}, adapt {args.adapt}, chains on {args.chains_on}, "
+        f"{args.warmup}+{args.draws}: fit {fit_s:.0f} s (start {mode_s:.0f} s, "
+        f"to the end of warm-up {warmup_s:.0f} s), steps a warm-up iteration "
+        f"{warmup_steps:.1f}, a draw {np.asarray(stats['num_steps']).mean():.1f}, "
         f"divergences {int(np.asarray(stats['diverging']).sum())}, max R-hat {rhat:.3f}, "
-        f"min bulk / tail ESS {bulk:.0f} / {tail:.0f}, ESS/s {bulk / fit_s:.2f}, "
+        f"min bulk / tail ESS {bulk:.0f} ({worst}) / {tail:.0f}, ESS/s {bulk / fit_s:.2f}, "
+        f"bulk ESS a 1000 leapfrog steps {bulk / total_steps * 1e3:.1f}, "
         f"peak RSS {peak_gb:.1f} GB"
     )
     return 0

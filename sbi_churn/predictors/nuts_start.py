@@ -9,18 +9,23 @@ hundreds of leapfrog steps to cross the widest: most of a default warm-up's cost
 
 1. **The mode.** L-BFGS (SciPy) on the potential ``U(x) = -log p(x | data)`` in NumPyro's
    unconstrained coordinates, from the prior medians, with the jitted gradient.
-2. **The curvature of each coordinate.** Central second differences of ``U`` at the mode,
+2. **The curvature.** Central second differences of ``U`` at the mode,
 
-       c_j = (U(x + h e_j) + U(x - h e_j) - 2 U(x)) / h^2,   h = 0.03,
+       H_jj = (U(x + h e_j) + U(x - h e_j) - 2 U(x)) / h^2,
+       H_ij = (U(x + h e_i + h e_j) - U(x + h e_i - h e_j) - U(x - h e_i + h e_j)
+               + U(x - h e_i - h e_j)) / (4 h^2),   h = 0.03,
 
-   every ``2 D + 1`` evaluation in one batched call. The initial inverse mass of coordinate
-   ``j`` is ``1 / clip(c_j, 1, 10^6)``: a coordinate the data inform gets its Laplace
-   variance, one they do not (or where ``U`` is not convex) keeps unit scale, the prior's
-   order. Differences of values, not of gradients: in float32 the gradient's differences
-   across coordinates carry the noise of the iterative difficulty solve.
-3. **The starts.** Chain ``k`` starts at ``x + sqrt(1 / c) * z_k``, ``z_k ~ N(0, I)``: spread
-   like the Laplace approximation, so chains that disagree after warm-up still show it in
-   R-hat.
+   the mixed ones only within a dense block of the mass structure (every evaluation in one
+   batched call: ``2 D + 1`` and 4 per pair in a block). The initial inverse mass is the
+   Laplace covariance with its curvature clipped to ``[1, 10^6]``: over a dense block
+   ``V diag(1 / clip(lambda, 1, 10^6)) V^T`` from the block's eigendecomposition ``H = V
+   diag(lambda) V^T``, elsewhere ``1 / clip(H_jj, 1, 10^6)``. A direction the data inform gets
+   its Laplace variance, one they do not (or where ``U`` is not convex) keeps unit scale, the
+   prior's order. Differences of values, not of gradients: in float32 the gradient's
+   differences across coordinates carry the noise of the iterative difficulty solve.
+3. **The starts.** Chain ``k`` starts at ``x + L z_k``, ``L L^T`` that covariance, ``z_k ~ N(0,
+   I)``: spread like the Laplace approximation, so chains that disagree after warm-up still
+   show it in R-hat.
 
 The warm-up then adapts step size and mass matrix as usual (NumPyro's windows), from a scale
 that is already about right.
@@ -46,9 +51,11 @@ class NutsStart:
 
     Attributes
     ----------
-    mode, variance:
-        The mode and the per-coordinate initial inverse mass, flat in NumPyro's order of the
-        unconstrained coordinates; ``unravel`` takes such a vector to values by site.
+    mode, variance, covariance:
+        The mode, the initial inverse mass (``covariance``, block diagonal: dense over each
+        dense block of the mass structure, diagonal elsewhere) and its diagonal, flat in
+        NumPyro's order of the unconstrained coordinates; ``unravel`` takes such a vector to
+        values by site.
     inverse_mass:
         The initial inverse mass matrix in NumPyro's form for the mass structure asked for.
     converged:
@@ -57,21 +64,21 @@ class NutsStart:
 
     mode: np.ndarray
     variance: np.ndarray
+    covariance: np.ndarray
     unravel: Callable
     inverse_mass: Any
     converged: bool
     evaluations: int
 
     def starts(self, chains: int, seed: int) -> dict:
-        """``chains`` starting points ``mode + sqrt(variance) * z``, ``z ~ N(0, I)`` by
-        ``seed``, by site (with a leading chain axis when ``chains > 1``)."""
+        """``chains`` starting points ``mode + L z``, ``L L^T = covariance``, ``z ~ N(0, I)``
+        by ``seed``, by site (with a leading chain axis when ``chains > 1``)."""
         import jax
         import jax.numpy as jnp
 
         rng = np.random.default_rng(seed)
-        points = self.mode[None] + np.sqrt(self.variance)[None] * rng.normal(
-            size=(chains, self.mode.size)
-        )
+        root = np.linalg.cholesky(self.covariance)
+        points = self.mode[None] + rng.normal(size=(chains, self.mode.size)) @ root.T
         init = jax.vmap(self.unravel)(jnp.asarray(points))
         return {k: (v if chains > 1 else v[0]) for k, v in init.items()}
 
@@ -131,33 +138,92 @@ def mode_start(
     mode = result.x if np.isfinite(result.fun) else start
 
     n = mode.size
-    points = np.concatenate([mode[None], mode + _STEP * np.eye(n), mode - _STEP * np.eye(n)])
+    index = _by_site(unravel, np.arange(n, dtype=float))  # each site's flat coordinates
+    blocks = [
+        np.concatenate([np.ravel(index[k]) for k in names]).round().astype(int)
+        for names in _dense_site_blocks(dense_blocks, sorted(index))
+    ]
+    pairs = np.array(
+        [(i, j) for block in blocks for a, i in enumerate(block) for j in block[a + 1 :]],
+        dtype=int,
+    ).reshape(-1, 2)
+    eye = np.eye(n)
+    e_i, e_j = eye[pairs[:, 0]], eye[pairs[:, 1]]
+    points = np.concatenate(
+        [
+            mode[None],
+            mode + _STEP * eye,
+            mode - _STEP * eye,
+            mode + _STEP * (e_i + e_j),
+            mode + _STEP * (e_i - e_j),
+            mode - _STEP * (e_i - e_j),
+            mode - _STEP * (e_i + e_j),
+        ]
+    )
     values = np.asarray(jax.jit(jax.vmap(potential))(jnp.asarray(points, dtype=dtype)), float)
-    curvature = (values[1 : n + 1] + values[n + 1 :] - 2.0 * values[0]) / _STEP**2
-    curvature = np.where(np.isfinite(curvature), curvature, _CURVATURE_RANGE[0])
-    variance = 1.0 / np.clip(curvature, *_CURVATURE_RANGE)
+    hessian = np.diag((values[1 : n + 1] + values[n + 1 : 2 * n + 1] - 2.0 * values[0]) / _STEP**2)
+    if len(pairs):
+        pp, pm, mp, mm = values[2 * n + 1 :].reshape(4, len(pairs))
+        hessian[pairs[:, 0], pairs[:, 1]] = (pp - pm - mp + mm) / (4.0 * _STEP**2)
+        hessian[pairs[:, 1], pairs[:, 0]] = hessian[pairs[:, 0], pairs[:, 1]]
+    covariance = _laplace_covariance(hessian, blocks)
 
     return NutsStart(
         mode=mode,
-        variance=variance,
+        variance=np.diag(covariance).copy(),
+        covariance=covariance,
         unravel=unravel,
-        inverse_mass=_inverse_mass(_by_site(unravel, variance), dense_blocks),
+        inverse_mass=_inverse_mass(covariance, index, dense_blocks),
         converged=bool(result.success),
         evaluations=evaluations,
     )
 
 
-def _inverse_mass(variance: dict[str, np.ndarray], dense_blocks) -> Any:
-    """The per-site variances as NumPyro's ``inverse_mass_matrix`` for ``dense_blocks``."""
+def _dense_site_blocks(dense_blocks, sites: list[str]) -> list[tuple[str, ...]]:
+    """The site tuples NumPyro adapts a dense matrix over (``True``: every site, sorted)."""
+    if dense_blocks is True:
+        return [tuple(sites)]
+    if not dense_blocks:
+        return []
+    return [tuple(names) for names in dense_blocks]
+
+
+def _laplace_covariance(hessian: np.ndarray, blocks: list[np.ndarray]) -> np.ndarray:
+    """The initial inverse mass from the curvature (module docstring): per dense block
+    ``V diag(1 / clip(lambda, *_CURVATURE_RANGE)) V^T`` from the block's eigendecomposition,
+    elsewhere ``1 / clip(c_j, *_CURVATURE_RANGE)``; non-finite curvature counts as the range's
+    floor (unit scale)."""
+    low, high = _CURVATURE_RANGE
+    finite = np.where(np.isfinite(hessian), hessian, 0.0)
+    diagonal = np.where(np.isfinite(np.diag(hessian)), np.diag(hessian), low)
+    covariance = np.diag(1.0 / np.clip(diagonal, low, high))
+    for block in blocks:
+        sub = finite[np.ix_(block, block)]
+        sub[np.diag_indices_from(sub)] = diagonal[block]
+        eigenvalues, vectors = np.linalg.eigh(sub)
+        covariance[np.ix_(block, block)] = (vectors / np.clip(eigenvalues, low, high)) @ vectors.T
+    return covariance
+
+
+def _inverse_mass(covariance: np.ndarray, index: dict[str, np.ndarray], dense_blocks) -> Any:
+    """``covariance`` (flat coordinates) as NumPyro's ``inverse_mass_matrix`` for
+    ``dense_blocks``: a matrix over each dense block (its sites' coordinates in the block's
+    order), the diagonal elsewhere."""
     import jax.numpy as jnp
 
-    def flat(names):
-        return jnp.asarray(np.concatenate([np.ravel(variance[k]) for k in names]))
+    def coordinates(names):
+        return np.concatenate([np.ravel(index[k]) for k in names]).round().astype(int)
 
-    if not isinstance(dense_blocks, list):  # one matrix over every site, in sorted order
-        return flat(sorted(variance))
-    blocks = {names: flat(names) for names in dense_blocks}
-    rest = tuple(sorted(set(variance) - {k for names in dense_blocks for k in names}))
+    if dense_blocks is True:  # one matrix over every site, in sorted order
+        at = coordinates(sorted(index))
+        return jnp.asarray(covariance[np.ix_(at, at)])
+    if not dense_blocks:
+        return jnp.asarray(np.diag(covariance)[coordinates(sorted(index))])
+    blocks = {}
+    for names in dense_blocks:
+        at = coordinates(names)
+        blocks[tuple(names)] = jnp.asarray(covariance[np.ix_(at, at)])
+    rest = tuple(sorted(set(index) - {k for names in dense_blocks for k in names}))
     if rest:
-        blocks[rest] = flat(rest)
+        blocks[rest] = jnp.asarray(np.diag(covariance)[coordinates(rest)])
     return blocks
