@@ -196,55 +196,89 @@ class _Conv:
     product: im2col, a product by ``weight`` ``(O, C k k + 1)`` (bias folded in as a last
     column against a row of ones) and a ``maximum``; ``(O, H', W')`` float32.
 
-    The im2col matrix ``cols[(c, i, j), (y, x)] = padded[c, s y + i, s x + j]`` is one copy
-    from a strided view of the zero-padded input, both views made once per input shape
-    (~2.5x faster than a ``take`` by an index array, the same values)."""
+    The im2col matrix ``cols[(c, i, j), q] = padded[c, s y + i, s x + j]`` is one copy from a
+    strided view of the zero-padded input, both made once per input shape. At stride 1 the
+    padded rows are ``W + p`` wide (a row's right padding is the next row's left padding) and
+    stored end to end, and the output positions ``q = y (W + p) + x`` run over that width too
+    (the extra ``W + p - W'`` outputs of each row are computed and dropped): each row of
+    ``cols`` is one contiguous slice of the flat padded channel, ``C k k`` runs of
+    ``H' (W + p)`` floats, where the windows of every output were ``C k k H'`` runs of ``W'``
+    (64-byte runs on the 16 x 16 grid: the copy took a quarter of a forward). Each output is
+    the same dot product over ``(c, i, j)`` either way, so the logits do not change."""
 
-    def __init__(self, weight: np.ndarray, bias: np.ndarray, stride: int, pad: int) -> None:
+    def __init__(
+        self,
+        weight: np.ndarray,
+        bias: np.ndarray,
+        stride: int,
+        pad: int,
+        workspace: dict | None = None,
+    ) -> None:
         self.out, self.c, self.k = weight.shape[0], weight.shape[1], weight.shape[2]
         self.weight = np.concatenate([weight.reshape(self.out, -1), bias[:, None]], axis=1)
         self.stride, self.pad = stride, pad
+        # Layers of one network run one after another: they share scratch arrays of equal
+        # shape (a smaller working set for the cache).
+        self.workspace = {} if workspace is None else workspace
         self.shape: tuple[int, ...] | None = None
 
     def _prepare(self, shape: tuple[int, ...]) -> None:
         c, h, w = shape
         k, s, p = self.k, self.stride, self.pad
-        hp, wp = h + 2 * p, w + 2 * p
-        ho, wo = (hp - k) // s + 1, (wp - k) // s + 1
-        self.padded = np.zeros((c, hp, wp), dtype=np.float32)  # border stays 0
-        self.cols = np.ones((c * k * k + 1, ho * wo), dtype=np.float32)  # last row: bias
+        hp = h + 2 * p
+        ho, wo = (hp - k) // s + 1, (w + 2 * p - k) // s + 1
+        row = w + p if s == 1 else w + 2 * p  # a padded row as stored
+        # The last windows read k - 1 floats past the last padded row: a zero tail.
+        flat = self._scratch("padded", (c, hp * row + k - 1), 0.0)
+        self.padded = flat[:, : hp * row].reshape(c, hp, row)  # a view; padding stays 0
         sc, sy, sx = self.padded.strides
-        self.windows = np.lib.stride_tricks.as_strided(  # (c, k, k, ho, wo), read-only use
-            self.padded, (c, k, k, ho, wo), (sc, sy, sx, sy * s, sx * s), writeable=False
+        width = row if s == 1 else wo  # outputs computed per row
+        self.cols = self._scratch("cols", (c * k * k + 1, ho * width), 1.0)  # last row: bias
+        self.cols_view = self.cols[:-1].reshape(c, k, k, ho * width)
+        if s == 1:  # (c, k, k, ho row)
+            windows_strides: tuple[int, ...] = (sc, sy, sx, sx)
+        else:  # (c, k, k, ho, wo)
+            self.cols_view = self.cols_view.reshape(c, k, k, ho, wo)
+            windows_strides = (sc, sy, sx, sy * s, sx * s)
+        self.windows = np.lib.stride_tricks.as_strided(  # read-only use
+            flat, self.cols_view.shape, windows_strides, writeable=False
         )
-        self.cols_view = self.cols[:-1].reshape(c, k, k, ho, wo)
-        self.out_shape = (self.out, ho, wo)
+        self.interior = self.padded[:, p : p + h, p : p + w]
+        self.result = np.empty((self.out, ho * width), dtype=np.float32)
+        self.valid = self.result.reshape(self.out, ho, width)[:, :, :wo]  # (O, H', W') view
         self.shape = shape
 
+    def _scratch(self, name: str, shape: tuple[int, ...], fill: float) -> np.ndarray:
+        """A float32 array of ``shape`` filled with ``fill``, shared with the workspace's
+        other layers. Only parts that every call rewrites are written (the interior of the
+        padded input, all but the last row of ``cols``), so sharing keeps the fill."""
+        key = (name, shape)
+        if key not in self.workspace:
+            self.workspace[key] = np.full(shape, fill, dtype=np.float32)
+        return self.workspace[key]
+
     def __call__(self, x: np.ndarray, add: np.ndarray | None = None) -> np.ndarray:
-        """``relu(conv(x) + add)``, ``add`` ``(O, H' W')`` (or ``None``) before the ReLU."""
+        """``relu(conv(x) + add)``, ``add`` ``(O, H' W')`` (or ``None``) before the ReLU; a view
+        of this layer's buffer, overwritten by its next call."""
         if x.shape != self.shape:
             self._prepare(x.shape)
-        p = self.pad
-        if p:
-            self.padded[:, p:-p, p:-p] = x
-        else:
-            self.padded[...] = x
+        self.interior[...] = x
         np.copyto(self.cols_view, self.windows)
-        out = self.weight @ self.cols
+        np.matmul(self.weight, self.cols, out=self.result)
         if add is not None:
-            out += add
-        np.maximum(out, 0.0, out=out)
-        return out.reshape(self.out_shape)
+            self.valid += add.reshape(self.valid.shape)
+        np.maximum(self.result, 0.0, out=self.result)  # the dropped columns too: contiguous
+        return self.valid
 
 
 class NumpyPolicyHead:
     """The policy logits of an :class:`ActorCritic` for one observation, in numpy float32.
 
     Same function as ``ActorCritic(image[None], vector[None])[0][0]`` (to float32 rounding,
-    ~1e-6 relative), without torch's per-module call overhead: ~0.1 ms a call against ~0.8
-    ms, which is what a DRL rollout move of tree search pays (Sec. 5.1.1: every rollout move
-    is sampled from the policy). The value head is not computed.
+    ~1e-6 relative), without torch's per-module call overhead, which is what a DRL rollout
+    move of tree search pays (Sec. 5.1.1: every rollout move is sampled from the policy). The
+    value head is not computed. For the spatial head, :meth:`cells` gives the cell logits
+    that the taps repeat (what the rollout policy reads).
     """
 
     def __init__(self, agent: ActorCritic) -> None:
@@ -260,20 +294,23 @@ class NumpyPolicyHead:
             # The first convolution reads the grid's channels and the goal vector broadcast
             # over the grid. A constant channel's convolution is the vector entry times a
             # fixed response (the kernel summed over the taps inside the zero-padded border),
-            # so the vector's share is one (D,) x (D, O H W) product with the responses
-            # precomputed, and the im2col product covers the grid's channels only: 12 of the
-            # 32 input channels of the ladder policy.
+            # so the vector's share is one (D,) x (D, O K) product with the K distinct
+            # responses precomputed (interior, edges, corners: 9 for a 3 x 3 kernel), spread
+            # to the positions, and the im2col product covers the grid's channels only: 12 of
+            # the 32 input channels of the ladder policy.
+            workspace: dict = {}
             self.grid_conv = _Conv(
                 arr(first.weight[:, :n_grid]),
                 arr(first.bias),
                 int(first.stride[0]),
                 int(first.padding[0]),
+                workspace,
             )
             self._vector_weight = first.weight[:, n_grid:].detach()
             self._vector_conv = (first.stride, first.padding)
-            self._vector_response: np.ndarray | None = None
+            self._vector_response: tuple[np.ndarray, np.ndarray] | None = None
             self.convs = [
-                _Conv(arr(m.weight), arr(m.bias), int(m.stride[0]), int(m.padding[0]))
+                _Conv(arr(m.weight), arr(m.bias), int(m.stride[0]), int(m.padding[0]), workspace)
                 for m in convs[1:]
             ]
             self.out_weight = arr(head.out.weight)[:, :, 0, 0]  # (1, width)
@@ -319,9 +356,10 @@ class NumpyPolicyHead:
         out += self.policy_bias
         return out
 
-    def _vector_responses(self, height: int, width: int) -> np.ndarray:
-        """``(D, O H' W')``: the first convolution (no bias) of each vector channel set to 1
-        over an ``height x width`` grid, zero-padded like the layer."""
+    def _vector_responses(self, height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
+        """The first convolution (no bias) of each vector channel set to 1 over a ``height x
+        width`` grid, zero-padded like the layer: ``(D, O K)``, the ``K`` distinct responses
+        (interior, edges, corners), and ``(H' W',)`` each output position's one of them."""
         d = self._vector_weight.shape[1]
         ones = torch.eye(d)[:, :, None, None].expand(d, d, height, width)
         stride, padding = self._vector_conv
@@ -329,18 +367,31 @@ class NumpyPolicyHead:
             out = torch.nn.functional.conv2d(
                 ones, self._vector_weight, stride=stride, padding=padding
             )
-        return np.ascontiguousarray(out.reshape(d, -1).numpy(), dtype=np.float32)
+        o = out.shape[1]
+        by_position = out.reshape(d * o, -1).numpy().T  # (H' W', D O)
+        kinds, kind = np.unique(by_position, axis=0, return_inverse=True)
+        response = kinds.reshape(-1, d, o).transpose(1, 2, 0).reshape(d, -1)  # (D, O K)
+        return np.ascontiguousarray(response, dtype=np.float32), kind.reshape(-1)
 
-    def _spatial(self, image: np.ndarray, vector: np.ndarray) -> np.ndarray:
+    def cells(self, image: np.ndarray, vector: np.ndarray) -> np.ndarray:
+        """The spatial head's cell logits ``(H, W)`` float32 of one observation (tap ``(r,
+        c)`` takes cell ``(r // factor, c // factor)``); ``image`` the ``(C, H, W)`` grid."""
         grid = np.asarray(image, dtype=np.float32)
         v = np.asarray(vector, dtype=np.float32)
-        response = self._vector_response
-        if response is None or response.shape[1] != self.grid_conv.out * grid[0].size:
-            response = self._vector_response = self._vector_responses(*grid.shape[1:])
-        x = self.grid_conv(grid, add=(v @ response).reshape(self.grid_conv.out, -1))
+        if self._vector_response is None or self.grid_conv.shape != grid.shape:
+            self._vector_response = self._vector_responses(*grid.shape[1:])
+        response, kind = self._vector_response
+        add = np.take((v @ response).reshape(self.grid_conv.out, -1), kind, axis=1)
+        x = self.grid_conv(grid, add=add)  # (O, H' W') added before the ReLU
         for conv in self.convs:
             x = conv(x)
-        cells = (self.out_weight @ x.reshape(x.shape[0], -1) + self.out_bias[:, None])[0]
+        last = self.convs[-1] if self.convs else self.grid_conv
+        # The 1 x 1 convolution on the last layer's whole buffer (its dropped columns too,
+        # contiguous: no copy), then the valid outputs.
+        cells = (self.out_weight @ last.result)[0].reshape(last.valid.shape[1], -1)
+        cells = cells[:, : last.valid.shape[2]] + self.out_bias[0]
+        return cells
+
+    def _spatial(self, image: np.ndarray, vector: np.ndarray) -> np.ndarray:
         f = self.factor
-        cells = cells.reshape(grid.shape[1:])
-        return np.repeat(np.repeat(cells, f, axis=0), f, axis=1).reshape(-1)
+        return np.repeat(np.repeat(self.cells(image, vector), f, axis=0), f, axis=1).reshape(-1)

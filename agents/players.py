@@ -180,7 +180,9 @@ def drl_rollout_policy(spec: AgentSpec):
     The distribution of :meth:`~sbi_churn.agents.checkpoint.PPOPolicy.act` (the softmax of the
     logits over the taps of ``action_mask()``), drawn with the caller's generator, but cheaper
     per rollout move: the logits come from
-    :class:`~sbi_churn.agents.networks.NumpyPolicyHead`, and instead of the whole mask (the
+    :class:`~sbi_churn.agents.networks.NumpyPolicyHead` (a spatial head's ``(16, 16)`` cell
+    logits, exponentiated before they are repeated to the taps: the same weights), and
+    instead of the whole mask (the
     nearest item of all 1 024 taps) a tap is drawn from the unmasked softmax and redrawn until
     its nearest item is a target (rejection sampling: accepted taps follow the masked
     softmax exactly). A trained policy puts ~40 % of its mass on valid taps (15 % at worst
@@ -194,9 +196,15 @@ def drl_rollout_policy(spec: AgentSpec):
 
     def rollout_policy(game: Any, rng: np.random.Generator) -> int:
         obs = observe(spec, game, obs_mode)
-        logits = head(obs["image"], obs["vector"]).astype(np.float64)
-        cdf = np.exp(logits - np.maximum.reduce(logits)).cumsum()  # no ndarray.max wrapper
-        return _masked_draw(game, cdf, rng)
+        if head.spatial:  # a cell's taps share its logit: exponentiate the cells, then repeat
+            cells = head.cells(obs["image"], obs["vector"]).astype(np.float64)
+            weights = np.exp(cells - np.maximum.reduce(cells, axis=None))
+            (h, w), f = weights.shape, head.factor
+            weights = np.broadcast_to(weights[:, None, :, None], (h, f, w, f)).reshape(-1)
+        else:
+            logits = head(obs["image"], obs["vector"]).astype(np.float64)
+            weights = np.exp(logits - np.maximum.reduce(logits))  # no ndarray.max wrapper
+        return _masked_draw(game, weights.cumsum(), rng)
 
     return rollout_policy
 

@@ -167,6 +167,73 @@ def test_numpy_policy_head_gives_torchs_logits(obs_mode, policy_head):
     )
 
 
+@pytest.mark.parametrize("channels", [12, 32])
+def test_conv_layer_gives_the_per_output_im2col_products_bit_for_bit(channels):
+    # The layer's im2col runs over the padded width (extra outputs per row, dropped). At the
+    # ladder policy's shapes (16 x 16 grid, 12 or 32 channels in, 32 out, 3 x 3) each kept
+    # output must still be exactly the per-output im2col product the layer computed before,
+    # or the DRL planner's seeded runs would stop reproducing the recorded ones. (Bit
+    # equality is BLAS's: each output one dot product over (c, i, j) alike, which OpenBLAS's
+    # sgemm keeps at these shapes; at other sizes its edge kernels may round differently.)
+    pytest.importorskip("torch")
+    from sbi_churn.agents.networks import _Conv
+
+    rng = np.random.default_rng(1)
+    c, h, w, o, k, stride, pad = channels, 16, 16, 32, 3, 1, 1
+    weight = rng.normal(size=(o, c, k, k)).astype(np.float32)
+    bias = rng.normal(size=o).astype(np.float32)
+    x = np.maximum(rng.normal(size=(c, h, w)), 0.0).astype(np.float32)
+    padded = np.pad(x, ((0, 0), (pad, pad), (pad, pad)))
+    ho, wo = (h + 2 * pad - k) // stride + 1, (w + 2 * pad - k) // stride + 1
+    cols = np.ones((c * k * k + 1, ho * wo), dtype=np.float32)
+    for ci in range(c):
+        for i in range(k):
+            for j in range(k):
+                window = padded[ci, i : i + stride * ho : stride, j : j + stride * wo : stride]
+                cols[(ci * k + i) * k + j] = window.reshape(-1)
+    add = rng.normal(size=(o, ho * wo)).astype(np.float32)
+    full = np.concatenate([weight.reshape(o, -1), bias[:, None]], axis=1)
+    expected = np.maximum(full @ cols + add, 0.0).reshape(o, ho, wo)
+    layer = _Conv(weight, bias, stride, pad)
+    for _ in range(2):  # the second call reuses the layer's buffers
+        np.testing.assert_array_equal(layer(x, add=add), expected)
+
+
+def test_drl_rollout_policy_draws_the_taps_of_the_policys_tap_logits():
+    # The rollout policy exponentiates the spatial head's cell logits before repeating them
+    # to the taps: the same weights, so the same tap for the same generator state.
+    pytest.importorskip("pymunk")
+    pytest.importorskip("torch")
+    from pathlib import Path
+
+    from sbi_churn.agents.networks import NumpyPolicyHead
+    from sbi_churn.agents.players import (
+        AgentSpec,
+        _masked_draw,
+        _policy,
+        drl_rollout_policy,
+        observe,
+    )
+    from sbi_churn.env import BlastGame, ladder
+
+    folder = Path(__file__).resolve().parents[1] / "agents" / "checkpoints" / "ppo_ladder"
+    spec = AgentSpec("mcts-drl-myopic", checkpoint=str(folder))
+    rollout = drl_rollout_policy(spec)
+    policy = _policy(spec.checkpoint)
+    head = NumpyPolicyHead(policy.agent)
+    game = BlastGame(ladder()[59], seed=0)
+    for _ in range(5):
+        obs = observe(spec, game, policy.obs_mode)
+        logits = head(obs["image"], obs["vector"]).astype(np.float64)
+        cdf = np.exp(logits - logits.max()).cumsum()
+        for seed in range(10):
+            expected = _masked_draw(game, cdf, np.random.default_rng(seed))
+            assert rollout(game, np.random.default_rng(seed)) == expected
+        game.step(expected)
+        if game.done:
+            break
+
+
 #: Decisions of the MCTS players on the blast game, recorded at c90ab15 (the planning fidelity
 #: and search the benchmark's MCTS runs use): a speed change must leave them unchanged.
 #: Both re-recorded with the crate fix (a blast removes only the crates it breaks).
