@@ -42,12 +42,42 @@ def test_compiled_code_is_reclaimed_only_near_the_memory_map_limit(monkeypatch):
     assert reclaim_compiled_code(0.0) is False and cleared == [True]
 
 
-def test_auto_chain_method_batches_several_chains_and_runs_one_alone():
-    from sbi_churn.predictors.nuts import choose_chain_method
+def test_auto_chain_method_spreads_chains_over_the_cores_and_runs_one_alone(monkeypatch):
+    from sbi_churn.predictors import nuts
 
-    assert choose_chain_method(4) == "vectorized"
-    assert choose_chain_method(1) == "sequential"
-    assert choose_chain_method(4, "sequential") == "sequential"
+    monkeypatch.setattr(nuts, "usable_cores", lambda: [0, 1])
+    assert nuts.choose_chain_method(4) == "processes"
+    assert nuts.choose_chain_method(1) == "sequential"
+    assert nuts.choose_chain_method(4, "vectorized") == "vectorized"
+    monkeypatch.setattr(nuts, "usable_cores", lambda: [0])
+    assert nuts.choose_chain_method(4) == "sequential"
+
+
+def test_chains_in_worker_processes_are_the_chains_run_here():
+    # Chain i depends on its key and start alone, not on the process or the worker count.
+    import jax
+    import numpy as np
+
+    from sbi_churn.predictors.nuts import nuts_sampler, run_chains, run_chains_in_processes
+
+    sampler = dict(
+        model=_gaussian_model,
+        warmup=40,
+        draws=15,
+        dense_mass=False,
+        target_accept=0.8,
+        max_tree_depth=5,
+        progress_bar=False,
+    )
+    keys = jax.random.split(jax.random.PRNGKey(3), 3)
+    starts = {"mu": np.array([1.0, 2.0, 3.0]), "log_s": np.zeros(3), "tau": np.zeros((3, 2))}
+    draws, stats = run_chains_in_processes(sampler, keys, {"y": 2.0}, starts)
+    assert draws["mu"].shape == (3, 15) and stats["num_steps"].shape == (3, 15)
+    for i in range(3):
+        one = nuts_sampler(chains=1, chain_method="sequential", **sampler)
+        start = {k: v[i] for k, v in starts.items()}
+        here, _ = run_chains(one, keys[i], {"y": 2.0}, start)
+        np.testing.assert_allclose(draws["mu"][i], here["mu"][0], rtol=1e-5)
 
 
 def _gaussian_model(y=None):

@@ -209,6 +209,11 @@ def population_model(
 ):
     """NumPyro model of per-level pass and churn rates (see the module docstring for the math).
 
+    With telemetry every per-level site covers the levels through the last observed one. A
+    level's rates depend on it and the levels before it only, so the later ones cannot change
+    the likelihood and their posterior is their prior; the predictor draws their residuals
+    and computes their rates after sampling, so NUTS does not spend its adaptation on them.
+
     Parameters
     ----------
     features:
@@ -225,11 +230,6 @@ def population_model(
         Players who tried each observed level, shape ``(n_obs,)``, or ``None``.
     grid:
         The type grid of the mean field.
-
-    With telemetry every per-level site covers the levels through the last observed one: a
-    level's rates depend on it and the levels before it only, so the later ones cannot change
-    the likelihood and their posterior is their prior (the predictor draws their residuals and
-    computes their rates after sampling, so NUTS does not spend its adaptation on them).
     """
     features = jnp.asarray(features)
     n_levels, n_features = features.shape

@@ -60,6 +60,7 @@ from .nuts import (
     reclaim_compiled_code,
     rerun_stuck_chains,
     run_chains,
+    run_chains_in_processes,
 )
 from .nuts_start import mode_start
 from .settings import SamplerSettings
@@ -93,8 +94,9 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
     max_tree_depth:
         NUTS tree depth cap.
     chain_method:
-        ``"auto"`` (see :func:`choose_chain_method`), ``"parallel"``, ``"vectorized"`` or
-        ``"sequential"``.
+        ``"auto"`` (see :func:`choose_chain_method`), ``"processes"`` (a worker process a
+        core, :func:`~sbi_churn.predictors.nuts.run_chains_in_processes`), or NumPyro's
+        ``"parallel"``, ``"vectorized"`` or ``"sequential"``.
     position_trend:
         Add the level's position in the sequence as one more standardised covariate of the
         difficulty, ``z_l = (l - (L + 1)/2) / sd(1..L)`` with ``L`` the fitted sequence's
@@ -234,9 +236,18 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
             self.start_.inverse_mass,
         )
         key = jax.random.PRNGKey(self.seed)
-        self.draws_, self.sample_stats_ = run_chains(
-            self.mcmc_, key, self.model_kwargs_, self.start_.starts(self.num_chains, self.seed)
-        )
+        starts = self.start_.starts(self.num_chains, self.seed)
+        if self.chain_method_ == "processes":  # mcmc_ is not run: it holds the settings
+            self.draws_, self.sample_stats_ = run_chains_in_processes(
+                self._sampler_settings(self.num_warmup, self.num_samples, self.start_.inverse_mass),
+                jax.random.split(key, self.num_chains),
+                self.model_kwargs_,
+                starts,
+            )
+        else:
+            self.draws_, self.sample_stats_ = run_chains(
+                self.mcmc_, key, self.model_kwargs_, starts
+            )
         self.rerun_chains_, self.stuck_chains_ = [], []
         if self.num_samples > 1:  # one draw a chain cannot tell a stuck chain
             self.rerun_chains_, self.stuck_chains_ = rerun_stuck_chains(
@@ -259,21 +270,29 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         self, warmup: int, draws: int, chains: int, chain_method: str, inverse_mass: Any = None
     ) -> Any:
         """An unrun ``numpyro.infer.MCMC`` of NUTS on the population model, its warm-up from
-        ``inverse_mass`` (identity if None)."""
+        ``inverse_mass`` (identity if None); for ``"processes"`` one that runs its chains
+        one after another (each worker process runs such a sampler)."""
+        method = "sequential" if chain_method == "processes" else chain_method
+        return nuts_sampler(
+            chains=chains,
+            chain_method=method,
+            **self._sampler_settings(warmup, draws, inverse_mass),
+        )
+
+    def _sampler_settings(self, warmup: int, draws: int, inverse_mass: Any) -> dict[str, Any]:
+        """:func:`~sbi_churn.predictors.nuts.nuts_sampler`'s arguments but the chains'."""
         from ..population.bayes_model import population_model
 
-        return nuts_sampler(
-            population_model,
-            warmup=warmup,
-            draws=draws,
-            chains=chains,
-            chain_method=chain_method,
-            dense_mass=self.dense_mass,
-            target_accept=self.target_accept,
-            max_tree_depth=self.max_tree_depth,
-            progress_bar=self.progress_bar,
-            inverse_mass=inverse_mass,
-        )
+        return {
+            "model": population_model,
+            "warmup": warmup,
+            "draws": draws,
+            "dense_mass": self.dense_mass,
+            "target_accept": self.target_accept,
+            "max_tree_depth": self.max_tree_depth,
+            "progress_bar": self.progress_bar,
+            "inverse_mass": inverse_mass,
+        }
 
     def _complete_latent_rates(self, raw: np.ndarray) -> None:
         """Residuals and mean-field rates of every fitted level, where the model stopped at

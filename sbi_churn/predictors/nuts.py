@@ -2,7 +2,8 @@
 
 :func:`nuts_sampler` builds NumPyro's ``MCMC`` of NUTS with the predictor's settings (mass
 matrix structure, target acceptance, tree depth, starts); :func:`run_chains` runs
-it and copies draws and statistics off the devices; :func:`rerun_stuck_chains` samples again,
+it and copies draws and statistics off the devices, :func:`run_chains_in_processes` runs the
+chains in worker processes, one a core; :func:`rerun_stuck_chains` samples again,
 once, each chain that never moved. :func:`choose_chain_method` picks how the chains share
 this machine's cores and :func:`reclaim_compiled_code` keeps a process that fits many models
 below Linux's memory-map limit.
@@ -10,6 +11,7 @@ below Linux's memory-map limit.
 
 from __future__ import annotations
 
+import os
 import warnings
 from collections.abc import Callable
 from typing import Any
@@ -20,6 +22,7 @@ from ..tables.errors import SbiChurnError, SbiChurnWarning
 
 __all__ = [
     "EXTRA_FIELDS",
+    "ChainWorker",
     "StuckChainWarning",
     "choose_chain_method",
     "mass_structure",
@@ -27,6 +30,8 @@ __all__ = [
     "reclaim_compiled_code",
     "rerun_stuck_chains",
     "run_chains",
+    "run_chains_in_processes",
+    "usable_cores",
 ]
 
 #: Sampler statistics kept per draw; energy gives the E-BFMI.
@@ -66,17 +71,88 @@ def reclaim_compiled_code(fraction: float = 0.5) -> bool:
     return True
 
 
-def choose_chain_method(num_chains: int, requested: str = "auto") -> str:
-    """How to run ``num_chains`` NUTS chains: ``requested``, or for ``"auto"`` one chain
-    ``"sequential"`` and several ``"vectorized"`` (all chains in one batched computation).
+def usable_cores() -> list[int]:
+    """The CPU cores this process may run on."""
+    try:
+        return sorted(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return list(range(os.cpu_count() or 1))
 
-    Why not ``"parallel"`` (one XLA host device per chain): on this 2-core CPU its memory grows
-    through the warm-up, several times what batched chains need (measurements in
-    ``docs/concepts/predictors.md``).
+
+def choose_chain_method(num_chains: int, requested: str = "auto") -> str:
+    """How to run ``num_chains`` NUTS chains: ``requested``, or for ``"auto"`` several chains
+    on a machine of several cores ``"processes"`` (:func:`run_chains_in_processes`), else
+    ``"sequential"``. NumPyro's own ``"vectorized"``, ``"parallel"`` and ``"sequential"``
+    run in this process.
+
+    Why not NumPyro's: on CPU a batched (``"vectorized"``) step costs about what its chains'
+    gradients cost one after another and waits for the chain with the longest trajectory, and
+    ``"parallel"`` (one XLA host device a chain) grows memory through the warm-up
+    (measurements in ``docs/concepts/predictors.md``).
     """
     if requested != "auto":
         return requested
-    return "sequential" if num_chains == 1 else "vectorized"
+    return "processes" if num_chains > 1 and len(usable_cores()) > 1 else "sequential"
+
+
+class ChainWorker:
+    """One worker process of :func:`run_chains_in_processes`: its chains, one after another,
+    on one core.
+
+    ``core`` pins the process (before JAX starts its thread pool); ``sampler`` holds the
+    keyword arguments of :func:`nuts_sampler` but ``chains`` and ``chain_method``.
+    """
+
+    def __init__(self, core: int | None, sampler: dict) -> None:
+        if core is not None and hasattr(os, "sched_setaffinity"):
+            os.sched_setaffinity(0, {core})
+        self.sampler = sampler
+
+    def run(self, keys: np.ndarray, model_kwargs: dict, init_params: dict | None):
+        """:func:`run_chains` of ``len(keys)`` chains, chain ``i`` from ``keys[i]`` and
+        ``init_params`` entry ``i`` (a leading chain axis)."""
+        import jax.numpy as jnp
+
+        n = len(keys)
+        mcmc = nuts_sampler(chains=n, chain_method="sequential", **self.sampler)
+        if init_params is not None and n == 1:
+            init_params = {k: v[0] for k, v in init_params.items()}
+        return run_chains(mcmc, jnp.asarray(keys[0] if n == 1 else keys), model_kwargs, init_params)
+
+
+def run_chains_in_processes(
+    sampler: dict, keys: Any, model_kwargs: dict, init_params: dict | None = None
+) -> tuple[dict, dict]:
+    """Chains in worker processes, one a core: ``(draws, statistics)`` as :func:`run_chains`.
+
+    Chain ``i`` runs from ``keys[i]`` (``jax.random.split`` of the fit's key, as NumPyro splits
+    it for its own multi-chain methods) and ``init_params`` entry ``i``; the chains are split
+    into as many contiguous groups as there are usable cores (at most one a chain), each group
+    sampled in its own :class:`~sbi_churn.parallel.WorkerGroup` process pinned to one core,
+    its chains one after another. A chain's draws depend on its key and start only, not on
+    how many workers share the chains. ``sampler``: keyword arguments of :func:`nuts_sampler`
+    but ``chains`` and ``chain_method``.
+    """
+    import jax
+
+    from ..parallel import WorkerGroup
+
+    keys = np.asarray(keys)
+    cores = usable_cores()
+    groups = np.array_split(np.arange(len(keys)), min(len(keys), len(cores)))
+    sampler = {**sampler, "inverse_mass": jax.tree.map(np.asarray, sampler.get("inverse_mass"))}
+    init = None if init_params is None else jax.tree.map(np.asarray, dict(init_params))
+    calls = [
+        (keys[g], model_kwargs, None if init is None else {k: v[g] for k, v in init.items()})
+        for g in groups
+    ]
+    with WorkerGroup(ChainWorker, [(cores[i], sampler) for i in range(len(groups))]) as group:
+        results = group.call("run", calls)
+    draws, stats = (
+        {k: np.concatenate([r[part][k] for r in results]) for k in results[0][part]}
+        for part in (0, 1)
+    )
+    return draws, stats
 
 
 def nuts_sampler(
