@@ -65,8 +65,13 @@ def test_fit_posterior_prints_an_arviz_summary_of_every_global_parameter(tmp_pat
         entries = [k for k in rows if k == site or k.startswith(f"{site}[")]
         assert entries, f"{site} missing from the summary"
         for key in entries:
-            mean, _sd, lo, hi = map(float, rows[key][:4])
-            assert lo <= mean <= hi
+            mean, sd, lo, hi = map(float, rows[key][:4])
+            # A 90 % interval holds about 90 % of the draws, so the mean lies within about
+            # 1/sqrt(0.9) sd of it (else those draws alone would give a larger variance; 1.1
+            # leaves room for interval ends between draws). With 25 draws of one chain the
+            # mean itself can fall outside the interval, pulled by an outlying draw.
+            assert lo <= hi and sd >= 0
+            assert lo - 1.1 * sd <= mean <= hi + 1.1 * sd, key
 
 
 def test_predict_new_levels_gives_wider_intervals_to_new_levels(tmp_path, quick_jax_env):
