@@ -134,7 +134,10 @@ def test_a_chain_whose_step_size_collapsed_is_named_and_rerun(world, monkeypatch
 
     monkeypatch.setattr(numpyro.infer, "NUTS", nuts)
     with pytest.warns(StuckChainWarning, match=r"chains 0, 1 of 0-1 did not move"):
-        model = _small(num_warmup=60, num_samples=60).fit(features, released)
+        # In this process: worker processes ("auto") would build their own, unpatched NUTS.
+        model = _small(num_warmup=60, num_samples=60, chain_method="sequential").fit(
+            features, released
+        )
     assert len(built) == 3  # the first run and one rerun per stuck chain
     assert model.rerun_chains_ == [0, 1]
     assert model.stuck_chains_ == []
