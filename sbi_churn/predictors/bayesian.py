@@ -314,22 +314,17 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         index = np.arange(n_chains * per_chain).reshape(n_chains, per_chain)
         latent = self._latent(raw, eps, index)
         self.draws_["difficulty_eps"] = eps.astype(self.draws_["difficulty_eps"].dtype)
-        for name in (
+        extended = [
             "difficulty",
             *(f"{k}_latent" for k in ("pass_rate", "pass_rate_sq", "churn_rate")),
-        ):
+        ]
+        for name in extended:
             # The modelled levels keep the model's own values (an observed level's rate
             # equals its telemetry exactly); the later ones come from the whole sequence.
             fitted = self.draws_[name]
             tail = latent[name.removesuffix("_latent")][..., through:].astype(fitted.dtype)
             self.draws_[name] = np.concatenate([fitted, tail], axis=-1)
-        for name in (
-            "difficulty_eps",
-            "difficulty",
-            "pass_rate_latent",
-            "pass_rate_sq_latent",
-            "churn_rate_latent",
-        ):
+        for name in ("difficulty_eps", *extended):
             self.samples_[name] = self.draws_[name].reshape(n_chains * per_chain, -1)
 
     def _model_kwargs(self, x_std: np.ndarray) -> dict[str, Any]:
