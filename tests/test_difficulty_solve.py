@@ -88,3 +88,46 @@ def test_the_pass_rate_density_of_an_observed_level_integrates_to_one():
 
         values = np.asarray(jax.vmap(density)(jnp.asarray(grid)))
         assert np.trapezoid(values, grid) == pytest.approx(1.0, abs=5e-3)
+
+
+def test_a_pass_rate_no_difficulty_reaches_is_penalised_not_rewarded():
+    # A skill spread far wider than the attempt noise makes the quadrature's few skill nodes
+    # pass or fail deterministically: the mean field is a step function of the difficulty, so
+    # a pass rate between two steps has no root. Its change of variables alone, log |dr/dp|
+    # at a flat stretch, would score such a population far above the posterior's bulk (found
+    # on a misspecified world); the linearised marginal keeps the misfit in the density.
+    from numpyro import handlers
+
+    degenerate = {
+        "difficulty_intercept": jnp.array(0.0),
+        "difficulty_coef": jnp.array([0.0]),
+        "difficulty_sd": jnp.array(0.3),
+        "skill_sd": jnp.array(64.0),
+        "learning_rate": jnp.array(26.0),
+        "persistence_median": jnp.array(32.5),
+        "persistence_sd": jnp.array(0.005),
+        "boredom_mean": jnp.array(0.01),
+        "boredom_concentration": jnp.array(1e4),
+        "churn_precision": jnp.array(800.0),
+    }
+    ordinary = {
+        **degenerate,
+        "skill_sd": jnp.array(1.0),
+        "learning_rate": jnp.array(0.05),
+        "persistence_sd": jnp.array(0.8),
+    }
+
+    def log_density(values, pass_rate):
+        fixed = handlers.substitute(population_model, data=values)
+        trace = handlers.trace(fixed).get_trace(
+            np.zeros((1, 1)), None, jnp.array([pass_rate]), jnp.array([0.01]), np.array([1e5])
+        )
+        return float(trace["pass_rate_log_density"]["value"][0]), trace
+
+    # Between the steps at 0.75 and 0.94: no difficulty gives 0.86 to this population.
+    flat, trace = log_density(degenerate, 0.86)
+    assert abs(float(trace["pass_rate_latent"]["value"][0]) - 0.86) > 0.05
+    # An ordinary population reaches the rate (its density: the change of variables).
+    reached, trace = log_density(ordinary, 0.86)
+    assert float(trace["pass_rate_latent"]["value"][0]) == pytest.approx(0.86, abs=1e-5)
+    assert flat < reached - 1000.0

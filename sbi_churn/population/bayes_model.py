@@ -37,14 +37,22 @@ is a function of the globals, and ``kappa`` is its misfit.
 **How NUTS sees it: the observed levels' residuals are not sampled.** Given the globals and the
 earlier levels, a level's mean-field pass rate falls strictly with ``r_l``, so the observed
 pass rate fixes ``r_l`` (:func:`~sbi_churn.population.difficulty_solve.solve_cascade` solves
-for it, every level at once). The density of the observation is then the change of variables
+for it, every level at once). Linearise the level's mean-field pass rate in its residual at
+the solved one, ``pass_l(r) ~ f_l + D_l (r - r*_l)`` (``D_l = d pass_l / d r_l < 0``, ``f_l``
+the mean field at ``r*_l``), and integrate ``r_l ~ Normal(0, sd_d)`` out:
 
     log p(pass_rate_obs_l | globals, levels < l)
-        = log Normal(r*_l; 0, sqrt(sd_d^2 + s_l^2)) + log |dr_l / dpass_l|,
+        = log Normal(pass_rate_obs_l; f_l - D_l r*_l, sqrt(D_l^2 sd_d^2 + sigma_l^2)).
 
-with ``r*_l`` the residual whose mean-field pass rate is the observed one and ``s_l = sigma_l
-|dr_l / dpass_l|`` the sampling noise carried to the residual scale (first order in
-``sigma_l``, at most ``0.5 / sqrt(n_l)``; exact without a player count). So NUTS moves in the
+Where the solve reached the root (``f_l`` is the observed rate) this is the change of variables
+``log Normal(r*_l; 0, sqrt(sd_d^2 + s_l^2)) + log |dr_l / dpass_l|``, ``s_l = sigma_l / |D_l|``
+the sampling noise carried to the residual scale (first order in ``sigma_l``, at most ``0.5 /
+sqrt(n_l)``; exact without a player count). Where no residual gives the observed rate (a
+population whose mean field is flat in the difficulty, e.g. a skill spread so wide that the
+quadrature's few skill nodes pass or fail deterministically), the form keeps the misfit
+``pass_rate_obs_l - f_l`` in the density instead of rewarding the flat map's large
+``|dr_l / dpass_l|``: the change of variables alone gave such a corner 300 nats more than
+the posterior's bulk on a misspecified world (``docs/concepts/predictors.md``). So NUTS moves in the
 globals alone (and the levels without telemetry before the last observed one, sampled
 non-centred as ``eps_l ~ Normal(0, 1)``, site ``difficulty_free``; the levels after it are not
 in the model, since nothing observed depends on them), and a change of a global that every
@@ -54,7 +62,9 @@ conditional on the earlier levels' telemetry (their solved difficulties set who 
 ``l``), so leaving one level out would change every later level's factor too: PSIS-LOO on these
 factors is not leave-one-level-out, and the fits compare models by the future-levels split
 instead. ``difficulty_eps`` records ``r_l / sd_d`` for every modelled level, for an observed
-level at the posterior mean of ``r_l`` given the globals, ``r*_l sd_d^2 / (sd_d^2 + s_l^2)``.
+level at the posterior mean of ``r_l`` given the globals under the same linearisation,
+``sd_d D_l (pass_rate_obs_l - f_l + D_l r*_l) / (D_l^2 sd_d^2 + sigma_l^2)`` (``r*_l sd_d^2 /
+(sd_d^2 + s_l^2)`` at the root).
 
 Without observed pass rates (``pass_rate=None``: prior or posterior predictive draws) every
 level is sampled non-centred (``difficulty_free``) and the observations are drawn from the
@@ -288,16 +298,20 @@ def population_model(
     target = jnp.full(through, 0.5, dtype=mean_d.dtype).at[at].set(pass_rate)
     rates = solve_cascade(target, observed, given, population, grid)
 
-    # The observed pass rates: the change of variables from the residual (module docstring).
-    resid = rates["difficulty"][at] / scale - mean_d[at]
+    # The observed pass rates: the residual integrated out of the mean field linearised at
+    # the solved residual (module docstring); the change of variables where the solve
+    # reached the root, a misfit penalty where it could not.
+    solved = rates["difficulty"][at] / scale - mean_d[at]
     sigma = pass_sampling_sd(rates["pass_rate"][at], rates["pass_rate_sq"][at], n)
-    dr_dp = jnp.exp(rates["log_jacobian"][at]) / scale
-    spread2 = sd_d**2 + (sigma * dr_dp) ** 2
-    log_density = dist.Normal(0.0, jnp.sqrt(spread2)).log_prob(resid) + jnp.log(dr_dp)
+    slope = -scale * jnp.exp(-rates["log_jacobian"][at])  # d pass_l / d r_l < 0
+    centre = rates["pass_rate"][at] - slope * solved
+    spread2 = (slope * sd_d) ** 2 + sigma**2
+    log_density = dist.Normal(centre, jnp.sqrt(spread2)).log_prob(target[at])
     with numpyro.plate("observed_level", at.size):
         numpyro.factor("pass_rate_obs", log_density)
     numpyro.deterministic("pass_rate_log_density", log_density)
-    eps = eps.at[at].set(resid * sd_d / spread2)  # E[r_l | globals] / sd_d
+    # E[r_l | globals, pass_rate_obs_l] / sd_d under the same linearisation.
+    eps = eps.at[at].set(sd_d * slope * (target[at] - centre) / spread2)
     numpyro.deterministic("difficulty_eps", eps)
     numpyro.deterministic("difficulty", rates["difficulty"])
     numpyro.deterministic("pass_rate_latent", rates["pass_rate"])
