@@ -69,7 +69,6 @@ def test_the_pass_rate_density_of_an_observed_level_integrates_to_one():
             "difficulty_coef": jnp.array([0.4]),
             "difficulty_sd": jnp.array(0.7),
             "skill_sd": jnp.array(1.1),
-            "learning_rate": jnp.array(0.1),
             "persistence_median": jnp.array(10.0),
             "persistence_sd": jnp.array(0.8),
             "boredom_mean": jnp.array(0.03),
@@ -103,7 +102,6 @@ def test_a_pass_rate_no_difficulty_reaches_is_penalised_not_rewarded():
         "difficulty_coef": jnp.array([0.0]),
         "difficulty_sd": jnp.array(0.3),
         "skill_sd": jnp.array(64.0),
-        "learning_rate": jnp.array(26.0),
         "persistence_median": jnp.array(32.5),
         "persistence_sd": jnp.array(0.005),
         "boredom_mean": jnp.array(0.01),
@@ -113,7 +111,6 @@ def test_a_pass_rate_no_difficulty_reaches_is_penalised_not_rewarded():
     ordinary = {
         **degenerate,
         "skill_sd": jnp.array(1.0),
-        "learning_rate": jnp.array(0.05),
         "persistence_sd": jnp.array(0.8),
     }
 

@@ -105,7 +105,7 @@ def test_predict_names_an_unknown_format(fit_copy, tmp_path):
     meta = json.loads((fit / "model.json").read_text())
     (fit / "model.json").write_text(json.dumps({**meta, "format": 99}))
     line = predict_error(root, fit, tmp_path)
-    assert "model.json: format 99 is not one this sbi-churn reads (3)" in line
+    assert "model.json: format 99 is not one this sbi-churn reads (4)" in line
 
 
 @pytest.mark.parametrize("key", ["format", "class", "params", "posterior_sha256"])
@@ -117,7 +117,7 @@ def test_predict_names_a_missing_key(fit_copy, tmp_path, key):
     assert f"model.json: has no '{key}' key" in predict_error(root, fit, tmp_path)
 
 
-@pytest.mark.parametrize("version", [1, 2])
+@pytest.mark.parametrize("version", [1, 2, 3])
 def test_a_fit_of_the_earlier_model_is_refused_with_a_line_that_says_refit(
     fit_copy, tmp_path, version
 ):

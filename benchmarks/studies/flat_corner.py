@@ -2,13 +2,15 @@
 rate's density does there.
 
 A fit of world misspecified-3 (``bench_worlds.py``, levels 1-138, 4 x (250 + 250), seed 0, on
-the model with the change-of-variables pass density) had one chain at skill sd 64, learning
-rate 26 and persistence sd 0.005 (R-hat 1.6 on every global); its last draw is ``CORNER``
-below, a draw of another chain ``BULK``. This script scores both points under the population
-model, with its pass-rate density (the residual integrated out of the mean field linearised at
-the solved residual) and with the change of variables alone (the former form,
-``log N(r*; 0, sqrt(sd^2 + s^2)) + log |dr/dp|``), and prints the largest gap between a
-level's solved mean-field pass rate and its observed one.
+the model with the change-of-variables pass density and a sampled learning rate, commit
+6810f38) had one chain at skill sd 64, learning rate 26 and persistence sd 0.005 (R-hat 1.6 on
+every global); its last draw is ``CORNER`` below, a draw of another chain ``BULK``. The model
+has since lost its learning rate (``g = 0``): scored now, the points' ``learning_rate`` is
+ignored, and the results file keeps the table measured with it (commit 927285d). This script
+scores both points under the population model, with its pass-rate density (the residual
+integrated out of the mean field linearised at the solved residual) and with the change of
+variables alone (the former form, ``log N(r*; 0, sqrt(sd^2 + s^2)) + log |dr/dp|``), and
+prints the largest gap between a level's solved mean-field pass rate and its observed one.
 
     python benchmarks/studies/flat_corner.py
 """

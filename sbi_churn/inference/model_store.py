@@ -20,9 +20,9 @@ sibling folder, renamed into place when complete, under a lock that refuses a se
 so a reader sees the previous fit or the new one, never a mix, and a writer that dies leaves
 the previous fit in place. :func:`load_model` checks every file it reads (JSON, format, keys,
 checksum, netCDF, tables against the posterior's levels and features) and names in one line
-what is wrong. Format 3 (this one); formats 1 and 2 hold fits of the population model before
-its observed difficulties were solved from their pass rates (with a pass precision), which this
-version's model cannot replay: they are refused with a line that says to refit.
+what is wrong. Format 4 (this one); formats 1-3 hold fits of earlier population models (1 and
+2 with a pass precision, 3 with a learning rate within a level), which this version's model
+cannot replay: they are refused with a line that says to refit.
 
 :func:`load_model` rebuilds the predictor *without refitting*: it hands the stored tables and
 draws to the predictor's own ``restore``, which runs every step of ``fit`` but the sampling
@@ -71,11 +71,17 @@ __all__ = [
 ]
 
 #: Format written: 2 added ``posterior_sha256`` to ``model.json``; 3 is the population model
-#: with solved observed difficulties (no pass precision).
-FORMAT_VERSION = 3
+#: with solved observed difficulties (no pass precision); 4 the model without learning within
+#: a level.
+FORMAT_VERSION = 4
 #: Formats read: fits of earlier population models cannot be replayed by this one.
-READABLE_FORMATS = (3,)
-_OLD_MODEL_FORMATS = (1, 2)
+READABLE_FORMATS = (4,)
+#: The earlier models' formats, and what set each model apart.
+_OLD_MODEL_FORMATS = {
+    1: "with a pass precision",
+    2: "with a pass precision",
+    3: "with a learning rate within a level",
+}
 MODEL_FILES = ("model.json", "features.csv", "human.csv", "posterior.nc")
 _LEVEL_SITES = (
     "difficulty_eps",
@@ -285,10 +291,11 @@ def _read_meta(path: Path) -> dict:
     if "format" not in meta:
         raise _damaged(path, "has no 'format' key")
     version = meta["format"]
-    if version in _OLD_MODEL_FORMATS and not isinstance(version, bool):
+    if isinstance(version, int) and not isinstance(version, bool) and version in _OLD_MODEL_FORMATS:
         raise SbiChurnError(
-            f"{path}: format {version} holds a fit of an earlier population model (with a pass "
-            "precision), which this sbi-churn cannot replay: refit with this version"
+            f"{path}: format {version} holds a fit of an earlier population model "
+            f"({_OLD_MODEL_FORMATS[version]}), which this sbi-churn cannot replay: refit with "
+            "this version"
         )
     if version not in READABLE_FORMATS or isinstance(version, bool):
         known = ", ".join(str(v) for v in READABLE_FORMATS)

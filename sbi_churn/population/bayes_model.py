@@ -10,7 +10,7 @@ them) and telemetry on a subset ``O`` of the levels::
     skill_sd              ~ LogNormal(log 1, 0.5)
     c       = sqrt(1 + pi skill_sd^2 / 8)
     d_l     = c (a + x_l . beta + r_l)          difficulty
-    learning_rate         ~ LogNormal(log 0.1, 1),   g = c learning_rate
+    g       = 0                                 no learning within a level (below)
     persistence_median    ~ LogNormal(log 20, 1)
     persistence_sd        ~ LogNormal(log 0.8, 0.5)
     boredom_mean          ~ Beta(1, 30)
@@ -71,10 +71,17 @@ level is sampled non-centred (``difficulty_free``) and the observations are draw
 story above, by the same code.
 
 Skill and the mean field's difficulty are in units of the attempt noise (``t = 1``). The
-sampled difficulty and learning are in *marginal* units: ``E_s[sigmoid(s - d)] ~ sigmoid(-d/c)``
+sampled difficulty is in *marginal* units: ``E_s[sigmoid(s - d)] ~ sigmoid(-d/c)``
 (probit approximation), so ``a + x_l . beta + r_l`` is about the logit of the average player's
 first-attempt failure whatever ``skill_sd`` is; without ``c`` every difficulty would have to
 move with ``skill_sd``, a curved ridge.
+
+**No learning within a level.** The mean field can raise a player's logit by ``g`` after each
+failed attempt (:mod:`~sbi_churn.population.typegrid`); this model sets ``g = 0``. With one
+pass rate and one churn rate per level, a sampled ``g`` trades against the persistence (a
+curved ridge) and was the worst-mixing parameter of most fits, for no gain in accuracy; what
+learning does to a level's rates, persistence and skill absorb. The comparison is in
+``docs/concepts/predictors.md``.
 
 Why these priors:
 
@@ -88,8 +95,6 @@ Why these priors:
   whole difficulty spread.
 * ``skill_sd``: LogNormal(0, 0.5): players differ by about as much as one attempt's noise,
   within a factor of 3 either way.
-* ``learning_rate``: LogNormal(log 0.1, 1): skill gained per failed attempt is small (0.01-0.7
-  within two prior sd), never negative.
 * ``persistence_median`` / ``persistence_sd``: casual players retry a level many times
   before they quit on it (median 20 failures, 2.7-150 within two sd); the log-scale spread
   0.3-2 keeps the discretised distribution from collapsing onto one value, which would make its
@@ -132,7 +137,6 @@ __all__ = [
 
 POPULATION_SITES = (
     "skill_sd",
-    "learning_rate",
     "persistence_median",
     "persistence_sd",
     "boredom_mean",
@@ -160,13 +164,11 @@ def skill_scale(skill_sd):
 def population_params(values: dict) -> PopulationParams:
     """:class:`PopulationParams` of the mean field from the model's sites (arrays of draws ok).
 
-    The sampled ``learning_rate`` is in marginal units like the difficulty, so the mean field
-    gets ``skill_scale(skill_sd) * learning_rate``.
+    The model has no within-level learning, so the mean field gets ``learning_rate`` 0.
     """
-    scale = skill_scale(values["skill_sd"])
     return PopulationParams(
         skill_sd=values["skill_sd"],
-        learning_rate=scale * values["learning_rate"],
+        learning_rate=0.0 * values["skill_sd"],  # the draws' shape, for batched mean fields
         persistence_median=values["persistence_median"],
         persistence_sd=values["persistence_sd"],
         boredom_mean=values["boredom_mean"],
@@ -328,13 +330,11 @@ def population_model(
 def sample_population(skill_sd) -> PopulationParams:
     """Sample the population parameters after ``skill_sd`` (priors in the module docstring).
 
-    ``learning_rate`` is sampled in marginal units and scaled by ``skill_scale(skill_sd)`` for
-    the mean field, like the difficulty.
+    The mean field's within-level learning is 0 (module docstring).
     """
-    learning = numpyro.sample("learning_rate", dist.LogNormal(np.log(0.1), 1.0))
     return PopulationParams(
         skill_sd=skill_sd,
-        learning_rate=skill_scale(skill_sd) * learning,
+        learning_rate=0.0 * skill_sd,
         persistence_median=numpyro.sample("persistence_median", dist.LogNormal(np.log(20.0), 1.0)),
         persistence_sd=numpyro.sample("persistence_sd", dist.LogNormal(np.log(0.8), 0.5)),
         boredom_mean=numpyro.sample("boredom_mean", dist.Beta(1.0, 30.0)),
@@ -348,7 +348,6 @@ TRUE_PARAMS = {
     "difficulty_intercept": -1.0,
     "difficulty_sd": 0.5,
     "skill_sd": 1.0,
-    "learning_rate": 0.1,
     "persistence_median": 15.0,
     "persistence_sd": 0.8,
     "boredom_mean": 0.02,
