@@ -121,7 +121,7 @@ def test_a_pass_rate_no_difficulty_reaches_is_penalised_not_rewarded():
         )
         return float(trace["pass_rate_log_density"]["value"][0]), trace
 
-    # Between the steps at 0.75 and 0.94: no difficulty gives 0.86 to this population.
+    # The solve stops on a flat stretch: no difficulty it reaches gives this population 0.86.
     flat, trace = log_density(degenerate, 0.86)
     assert abs(float(trace["pass_rate_latent"]["value"][0]) - 0.86) > 0.05
     # An ordinary population reaches the rate (its density: the change of variables).

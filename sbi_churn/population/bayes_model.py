@@ -51,8 +51,7 @@ sqrt(n_l)``; exact without a player count). Where no residual gives the observed
 population whose mean field is flat in the difficulty, e.g. a skill spread so wide that the
 quadrature's few skill nodes pass or fail deterministically), the form keeps the misfit
 ``pass_rate_obs_l - f_l`` in the density instead of rewarding the flat map's large
-``|dr_l / dpass_l|``: the change of variables alone gave such a corner 300 nats more than
-the posterior's bulk on a misspecified world (``docs/concepts/predictors.md``). So NUTS moves in the
+``|dr_l / dpass_l|`` (why it matters: ``docs/concepts/predictors.md``). So NUTS moves in the
 globals alone (and the levels without telemetry before the last observed one, sampled
 non-centred as ``eps_l ~ Normal(0, 1)``, site ``difficulty_free``; the levels after it are not
 in the model, since nothing observed depends on them), and a change of a global that every
@@ -328,19 +327,20 @@ def population_model(
 
 
 def sample_population(skill_sd) -> PopulationParams:
-    """Sample the population parameters after ``skill_sd`` (priors in the module docstring).
-
-    The mean field's within-level learning is 0 (module docstring).
-    """
-    return PopulationParams(
-        skill_sd=skill_sd,
-        learning_rate=0.0 * skill_sd,
-        persistence_median=numpyro.sample("persistence_median", dist.LogNormal(np.log(20.0), 1.0)),
-        persistence_sd=numpyro.sample("persistence_sd", dist.LogNormal(np.log(0.8), 0.5)),
-        boredom_mean=numpyro.sample("boredom_mean", dist.Beta(1.0, 30.0)),
-        boredom_concentration=numpyro.sample(
-            "boredom_concentration", dist.LogNormal(np.log(20.0), 1.5)
-        ),
+    """Sample the population parameters after ``skill_sd`` (priors in the module docstring);
+    the mean field's parameters by :func:`population_params`."""
+    return population_params(
+        {
+            "skill_sd": skill_sd,
+            "persistence_median": numpyro.sample(
+                "persistence_median", dist.LogNormal(np.log(20.0), 1.0)
+            ),
+            "persistence_sd": numpyro.sample("persistence_sd", dist.LogNormal(np.log(0.8), 0.5)),
+            "boredom_mean": numpyro.sample("boredom_mean", dist.Beta(1.0, 30.0)),
+            "boredom_concentration": numpyro.sample(
+                "boredom_concentration", dist.LogNormal(np.log(20.0), 1.5)
+            ),
+        }
     )
 
 
