@@ -75,6 +75,17 @@ sampled difficulty is in *marginal* units: ``E_s[sigmoid(s - d)] ~ sigmoid(-d/c)
 first-attempt failure whatever ``skill_sd`` is; without ``c`` every difficulty would have to
 move with ``skill_sd``, a curved ridge.
 
+**The spreads are sampled on a linear scale.** ``skill_sd`` and ``persistence_sd`` keep their
+LogNormal priors, but NUTS moves each in the coordinate ``u`` with ``x = tau softplus(u / tau)``,
+``tau = 0.1``: linear above ``tau``, logarithmic below it (where the priors have almost no mass),
+the prior's density carried over exactly by the Jacobian. A spread of 0 is an ordinary point
+of the likelihood: skills ``s`` and ``-s``, or log-persistence offsets ``z`` and ``-z``, make the
+same population (the quadrature's nodes are symmetric), so the likelihood is an even, smooth
+function of the spread, flat at 0. A log coordinate stretches that flat neighbourhood into a
+tail as long as the prior allows, along which the globals that trade against the spread
+(persistence median, intercept) follow a curve no constant mass matrix fits; on the linear
+coordinate the posterior is close to Gaussian.
+
 **No learning within a level.** The mean field can raise a player's logit by ``g`` after each
 failed attempt (:mod:`~sbi_churn.population.typegrid`); this model sets ``g = 0``. With one
 pass rate and one churn rate per level, a sampled ``g`` trades against the persistence (a
@@ -116,6 +127,13 @@ import jax.numpy as jnp
 import numpy as np
 import numpyro
 import numpyro.distributions as dist
+from numpyro.distributions import constraints
+from numpyro.distributions.transforms import (
+    AffineTransform,
+    ComposeTransform,
+    SoftplusTransform,
+    biject_to,
+)
 
 from .difficulty_solve import solve_cascade
 from .typegrid import DEFAULT_GRID, PopulationParams, TypeGrid, level_rates
@@ -153,6 +171,39 @@ GLOBAL_SITES = (
 """Every parameter that is not per level (``difficulty_coef`` has one entry per feature)."""
 
 _RATE_FLOOR = 1e-6  # keeps Beta shapes positive where the mean field is numerically 0 or 1
+_LINEAR_ABOVE = 0.1  # tau of the spreads' sampling coordinate (module docstring)
+
+
+class _SpreadConstraint(constraints._GreaterThan):
+    """A spread ``x > 0`` whose unconstrained coordinate ``u`` has ``x = tau softplus(u / tau)``.
+
+    The coordinate is linear above ``tau`` and logarithmic below (module docstring: the
+    likelihood is even and smooth in a spread at 0, so a log coordinate stretches a flat
+    stretch into a long tail).
+    """
+
+    def __init__(self, lower_bound=0.0):
+        super().__init__(lower_bound)
+
+
+_SPREAD = _SpreadConstraint()
+
+
+@biject_to.register(_SpreadConstraint)
+def _spread_coordinate(constraint):
+    return ComposeTransform(
+        [
+            AffineTransform(0.0, 1.0 / _LINEAR_ABOVE),
+            SoftplusTransform(),
+            AffineTransform(0.0, _LINEAR_ABOVE),
+        ]
+    )
+
+
+class _SpreadLogNormal(dist.LogNormal):
+    """LogNormal prior of a spread, sampled on the spread coordinate."""
+
+    support = _SPREAD
 
 
 def skill_scale(skill_sd):
@@ -253,7 +304,7 @@ def population_model(
         dist.Normal(0.0, 1.0 / np.sqrt(n_features)).expand([n_features]).to_event(1),
     )
     sd_d = numpyro.sample("difficulty_sd", dist.HalfNormal(1.0))
-    skill_sd = numpyro.sample("skill_sd", dist.LogNormal(0.0, 0.5))
+    skill_sd = numpyro.sample("skill_sd", _SpreadLogNormal(0.0, 0.5))
     population = sample_population(skill_sd)
     kappa = numpyro.sample("churn_precision", dist.LogNormal(np.log(300.0), 1.5))
     # Marginal units: E_s[sigmoid(s - d)] ~ sigmoid(-d / c), so scaling by c keeps a level's
@@ -335,7 +386,7 @@ def sample_population(skill_sd) -> PopulationParams:
             "persistence_median": numpyro.sample(
                 "persistence_median", dist.LogNormal(np.log(20.0), 1.0)
             ),
-            "persistence_sd": numpyro.sample("persistence_sd", dist.LogNormal(np.log(0.8), 0.5)),
+            "persistence_sd": numpyro.sample("persistence_sd", _SpreadLogNormal(np.log(0.8), 0.5)),
             "boredom_mean": numpyro.sample("boredom_mean", dist.Beta(1.0, 30.0)),
             "boredom_concentration": numpyro.sample(
                 "boredom_concentration", dist.LogNormal(np.log(20.0), 1.5)

@@ -9,20 +9,18 @@ hundreds of leapfrog steps to cross the widest: most of a default warm-up's cost
 
 1. **The mode.** L-BFGS (SciPy) on the potential ``U(x) = -log p(x | data)`` in NumPyro's
    unconstrained coordinates, from the prior medians, with the jitted gradient.
-2. **The curvature.** Central second differences of ``U`` at the mode,
+2. **The curvature.** Central differences of the gradient at the mode, with the compiled
+   value-and-gradient of step 1 (``2 D`` evaluations, nothing more to compile),
 
-       H_jj = (U(x + h e_j) + U(x - h e_j) - 2 U(x)) / h^2,
-       H_ij = (U(x + h e_i + h e_j) - U(x + h e_i - h e_j) - U(x - h e_i + h e_j)
-               + U(x - h e_i - h e_j)) / (4 h^2),   h = 0.03,
+       H_ij = (dU/dx_i (x + h e_j) - dU/dx_i (x - h e_j)) / (2 h),   h = 0.03,
 
-   the mixed ones only within a dense block of the mass structure (every evaluation in one
-   batched call: ``2 D + 1`` and 4 per pair in a block). The initial inverse mass is the
+   symmetrised, and kept only within a dense block of the mass structure (and on the
+   diagonal). The initial inverse mass is the
    Laplace covariance with its curvature clipped to ``[1, 10^6]``: over a dense block
    ``V diag(1 / clip(lambda, 1, 10^6)) V^T`` from the block's eigendecomposition ``H = V
    diag(lambda) V^T``, elsewhere ``1 / clip(H_jj, 1, 10^6)``. A direction the data inform gets
-   its Laplace variance, one they do not (or where ``U`` is not convex) keeps unit scale, the
-   prior's order. Differences of values, not of gradients: in float32 the gradient's
-   differences across coordinates carry the noise of the iterative difficulty solve.
+   its Laplace variance, one they do not (or where ``U`` is not convex, or the gradient is not
+   finite) keeps unit scale, the prior's order.
 3. **The starts.** Chain ``k`` starts at ``x + L z_k``, ``L L^T`` that covariance, ``z_k ~ N(0,
    I)``: spread like the Laplace approximation, so chains that disagree after warm-up still
    show it in R-hat.
@@ -41,7 +39,7 @@ import numpy as np
 
 __all__ = ["NutsStart", "mode_start"]
 
-_STEP = 0.03  # h of the second differences, in unconstrained units
+_STEP = 0.03  # h of the gradient's differences, in unconstrained units
 _CURVATURE_RANGE = (1.0, 1e6)  # inverse-mass variances between 1e-6 and 1
 
 
@@ -112,8 +110,14 @@ def mode_start(
     from scipy.optimize import minimize
 
     key = jax.random.PRNGKey(seed)
+    # validate_grad=False: NumPyro would check the gradient at the start op by op (a few hundred
+    # small compilations, most of a fit's start); L-BFGS below backs off a non-finite one.
     info = initialize_model(
-        key, model, model_kwargs=model_kwargs, init_strategy=init_to_median(num_samples=15)
+        key,
+        model,
+        model_kwargs=model_kwargs,
+        init_strategy=init_to_median(num_samples=15),
+        validate_grad=False,
     )
     x0, unravel = ravel_pytree(info.param_info.z)
     dtype = x0.dtype
@@ -143,29 +147,16 @@ def mode_start(
         np.concatenate([np.ravel(index[k]) for k in names]).round().astype(int)
         for names in _dense_site_blocks(dense_blocks, sorted(index))
     ]
-    pairs = np.array(
-        [(i, j) for block in blocks for a, i in enumerate(block) for j in block[a + 1 :]],
-        dtype=int,
-    ).reshape(-1, 2)
-    eye = np.eye(n)
-    e_i, e_j = eye[pairs[:, 0]], eye[pairs[:, 1]]
-    points = np.concatenate(
-        [
-            mode[None],
-            mode + _STEP * eye,
-            mode - _STEP * eye,
-            mode + _STEP * (e_i + e_j),
-            mode + _STEP * (e_i - e_j),
-            mode - _STEP * (e_i - e_j),
-            mode - _STEP * (e_i + e_j),
-        ]
-    )
-    values = np.asarray(jax.jit(jax.vmap(potential))(jnp.asarray(points, dtype=dtype)), float)
-    hessian = np.diag((values[1 : n + 1] + values[n + 1 : 2 * n + 1] - 2.0 * values[0]) / _STEP**2)
-    if len(pairs):
-        pp, pm, mp, mm = values[2 * n + 1 :].reshape(4, len(pairs))
-        hessian[pairs[:, 0], pairs[:, 1]] = (pp - pm - mp + mm) / (4.0 * _STEP**2)
-        hessian[pairs[:, 1], pairs[:, 0]] = hessian[pairs[:, 0], pairs[:, 1]]
+
+    def gradient(x):
+        return np.asarray(value_and_grad(jnp.asarray(x, dtype=dtype))[1], dtype=float)
+
+    steps = _STEP * np.eye(n)
+    columns = np.array([(gradient(mode + e) - gradient(mode - e)) / (2.0 * _STEP) for e in steps])
+    full = (columns + columns.T) / 2.0
+    hessian = np.diag(np.diag(full))
+    for block in blocks:
+        hessian[np.ix_(block, block)] = full[np.ix_(block, block)]
     covariance = _laplace_covariance(hessian, blocks)
 
     return NutsStart(
