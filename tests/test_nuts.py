@@ -58,26 +58,38 @@ def test_chains_in_worker_processes_are_the_chains_run_here():
     import jax
     import numpy as np
 
-    from sbi_churn.predictors.nuts import nuts_sampler, run_chains, run_chains_in_processes
+    from sbi_churn.predictors.nuts import run_chains_in_processes, sample_chains
 
-    sampler = dict(
-        model=_gaussian_model,
-        warmup=40,
-        draws=15,
-        dense_mass=False,
-        target_accept=0.8,
-        max_tree_depth=5,
-        progress_bar=False,
-    )
     keys = jax.random.split(jax.random.PRNGKey(3), 3)
     starts = {"mu": np.array([1.0, 2.0, 3.0]), "log_s": np.zeros(3), "tau": np.zeros((3, 2))}
-    draws, stats = run_chains_in_processes(sampler, keys, {"y": 2.0}, starts)
+    draws, stats = run_chains_in_processes(_SAMPLER, keys, {"y": 2.0}, starts)
     assert draws["mu"].shape == (3, 15) and stats["num_steps"].shape == (3, 15)
+    assert set(stats) == {"diverging", "num_steps", "energy"}
     for i in range(3):
-        one = nuts_sampler(chains=1, chain_method="sequential", **sampler)
-        start = {k: v[i] for k, v in starts.items()}
-        here, _ = run_chains(one, keys[i], {"y": 2.0}, start)
+        start = {k: v[i : i + 1] for k, v in starts.items()}
+        here, _ = sample_chains(_SAMPLER, keys[i : i + 1], {"y": 2.0}, start)
         np.testing.assert_allclose(draws["mu"][i], here["mu"][0], rtol=1e-5)
+
+
+def test_the_compiled_chains_sample_the_posterior_with_its_deterministic_sites():
+    # NumPyro's NUTS kernels in one program per process: the draws are the model's posterior
+    # (mu ~ N(2, 0.1^2) to within Monte-Carlo error), constrained (tau > 0), with the
+    # deterministic sites NumPyro's MCMC.get_samples would return.
+    import jax
+    import numpy as np
+
+    from sbi_churn.predictors.nuts import sample_chains
+
+    settings = {**_SAMPLER, "warmup": 200, "draws": 400}
+    keys = jax.random.split(jax.random.PRNGKey(0), 2)
+    starts = {"mu": np.array([0.0, 4.0]), "log_s": np.zeros(2), "tau": np.zeros((2, 2))}
+    draws, stats = sample_chains(settings, keys, {"y": 2.0}, starts)
+    mu = draws["mu"].ravel()
+    assert abs(mu.mean() - 2.0) < 4 * 0.1 / np.sqrt(len(mu) / 4)  # ESS >= a quarter
+    assert 0.08 < mu.std() < 0.12
+    assert np.all(draws["tau"] > 0) and draws["tau"].shape == (2, 400, 2)
+    np.testing.assert_allclose(draws["mu_twice"], 2 * draws["mu"], rtol=1e-6)
+    assert not stats["diverging"].any()
 
 
 def _gaussian_model(y=None):
@@ -89,7 +101,19 @@ def _gaussian_model(y=None):
     tau = numpyro.sample("tau", dist.LogNormal(0.0, 1.0).expand([2]).to_event(1))
     numpyro.sample("y", dist.Normal(mu, 0.1), obs=y)
     numpyro.sample("z", dist.Normal(log_s, 0.5), obs=0.3)
+    numpyro.deterministic("mu_twice", 2 * mu)
     del tau
+
+
+_SAMPLER = dict(
+    model=_gaussian_model,
+    warmup=40,
+    draws=15,
+    dense_mass=False,
+    target_accept=0.8,
+    max_tree_depth=5,
+    progress_bar=False,
+)
 
 
 def test_mode_start_finds_the_mode_and_its_laplace_variances():

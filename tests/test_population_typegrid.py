@@ -132,3 +132,18 @@ def test_harder_level_has_lower_pass_rate_and_rates_are_differentiable():
 def test_player_simulation_rejects_unknown_skill_mode():
     with pytest.raises(ValueError, match="skill"):
         simulate_players(np.zeros(3), SETTINGS["typical"][0], 10, skill="uniform")
+
+
+@pytest.mark.parametrize("grid", [DEFAULT_GRID, EXACT], ids=["blocked", "exact"])
+def test_no_learning_path_equals_a_learning_rate_of_zero(grid):
+    # learning_rate=None takes the mean field's shorter path (one pass probability per skill
+    # node and level); it must be the same model as g = 0 on the general path, and the
+    # player-by-player simulation must read None as g = 0.
+    zero = PopulationParams(1.2, 0.0, 30.0, 0.9, 0.03, 15.0)
+    none = zero._replace(learning_rate=None)
+    difficulty = _ladder(3, 0.5, 1.5)
+    general, short = _mean_field(difficulty, zero, grid), _mean_field(difficulty, none, grid)
+    for key in general:
+        np.testing.assert_allclose(short[key], general[key], rtol=2e-5, atol=1e-7, err_msg=key)
+    sims = [simulate_players(difficulty, p, 2000, grid=grid, seed=3) for p in (zero, none)]
+    np.testing.assert_array_equal(sims[0].churn_rate, sims[1].churn_rate)

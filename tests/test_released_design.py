@@ -118,21 +118,27 @@ def test_a_saturating_feature_does_not_widen_the_new_levels_intervals(world):
 
 
 def test_a_chain_whose_step_size_collapsed_is_named_and_rerun(world, monkeypatch):
-    import numpyro.infer
+    import numpyro.infer.hmc
 
     features, released = world
-    real_nuts = numpyro.infer.NUTS
+    real_hmc = numpyro.infer.hmc.hmc
     built = []
 
-    def nuts(*args, **kwargs):
+    def hmc(*args, **kwargs):
         # The first sampler gets a step size so small that no draw moves (float32 positions
         # cannot change by 1e-30): exactly what a collapsed warm-up leaves behind.
-        if not built:
-            kwargs.update(step_size=1e-30, adapt_step_size=False)
+        init_kernel, sample_kernel = real_hmc(*args, **kwargs)
+        collapsed = not built
         built.append(kwargs)
-        return real_nuts(*args, **kwargs)
 
-    monkeypatch.setattr(numpyro.infer, "NUTS", nuts)
+        def init(*init_args, **init_kwargs):
+            if collapsed:
+                init_kwargs.update(step_size=1e-30, adapt_step_size=False)
+            return init_kernel(*init_args, **init_kwargs)
+
+        return init, sample_kernel
+
+    monkeypatch.setattr(numpyro.infer.hmc, "hmc", hmc)
     with pytest.warns(StuckChainWarning, match=r"chains 0, 1 of 0-1 did not move"):
         # In this process: worker processes ("auto") would build their own, unpatched NUTS.
         model = _small(num_warmup=60, num_samples=60, chain_method="sequential").fit(

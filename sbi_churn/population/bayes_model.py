@@ -214,11 +214,11 @@ def skill_scale(skill_sd):
 def population_params(values: dict) -> PopulationParams:
     """:class:`PopulationParams` of the mean field from the model's sites (arrays of draws ok).
 
-    The model has no within-level learning, so the mean field gets ``learning_rate`` 0.
+    The model has no within-level learning: the mean field gets ``learning_rate=None``.
     """
     return PopulationParams(
         skill_sd=values["skill_sd"],
-        learning_rate=0.0 * values["skill_sd"],  # the draws' shape, for batched mean fields
+        learning_rate=None,
         persistence_median=values["persistence_median"],
         persistence_sd=values["persistence_sd"],
         boredom_mean=values["boredom_mean"],

@@ -100,7 +100,7 @@ def simulate_players(
     rng = np.random.default_rng(seed)
     d = np.asarray(difficulty, dtype=float)
     n_levels = d.shape[0]
-    p = PopulationParams(*(float(v) for v in params))
+    p = PopulationParams(*(None if v is None else float(v) for v in params))
     if skill == "normal":
         s = rng.normal(0.0, p.skill_sd, n_players)
     else:
@@ -114,7 +114,8 @@ def simulate_players(
     # per player and level, then a constant factor per attempt.
     odds_player = np.exp(s / p.temperature)
     odds_level = np.exp(-d / p.temperature)
-    odds_attempt = np.exp(p.learning_rate / p.temperature * np.arange(grid.n_attempts))
+    learning = 0.0 if p.learning_rate is None else p.learning_rate
+    odds_attempt = np.exp(learning / p.temperature * np.arange(grid.n_attempts))
 
     counts = np.zeros((5, n_levels))
     inv_k = np.r_[0.0, 1.0 / np.arange(1, grid.n_attempts + 1)]  # 1/attempts, 0 = never passed

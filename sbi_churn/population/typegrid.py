@@ -92,7 +92,9 @@ class PopulationParams(NamedTuple):
     skill_sd:
         Standard deviation of skill at level 1, in difficulty units.
     learning_rate:
-        ``g``: skill gained per failed attempt within a level.
+        ``g``: skill gained per failed attempt within a level; ``None`` for none at all (the
+        Bayesian model), which the mean field computes in fewer operations: with ``g = 0``
+        every attempt of a level passes with the same ``p`` and ``log Q_j = e_j log(1 - p)``.
     persistence_median:
         Median of the latent persistence ``P``; ``m = floor(P)`` failures are tolerated.
     persistence_sd:
@@ -107,7 +109,7 @@ class PopulationParams(NamedTuple):
     """
 
     skill_sd: float
-    learning_rate: float
+    learning_rate: float | None
     persistence_median: float
     persistence_sd: float
     boredom_mean: float
@@ -232,7 +234,9 @@ def per_type_rates(difficulty, params: PopulationParams, grid: TypeGrid = DEFAUL
     probability), on the grid's blocked attempt axis (module docstring).
 
     The attempt axis leads, so each sum over earlier attempts is one plain ``(J, J) @ (J, S L)``
-    matrix product (1.5x faster here than a ``(S, J, L)`` layout with ``einsum``).
+    matrix product (1.5x faster here than a ``(S, J, L)`` layout with ``einsum``). Without
+    learning (``params.learning_rate is None``) one softplus a skill node and level gives
+    ``log Q_j = -e_j softplus(s - d)``, with no sum over entries.
     """
     d = jnp.asarray(difficulty)
     dtype = d.dtype
@@ -242,16 +246,19 @@ def per_type_rates(difficulty, params: PopulationParams, grid: TypeGrid = DEFAUL
         jnp.asarray(a, dtype=dtype)[:, None, None] for a in grid.block_sizes_and_middles()
     )
     skill = params.skill_sd * jnp.asarray(z_nodes, dtype=dtype)
-    logits = (skill[None, :, None] + params.learning_rate * (middle - 1.0) - d[None, None]) / (
-        params.temperature
-    )
-    log_fail = -jax.nn.softplus(logits) * size
     upto = jnp.asarray(np.tril(np.ones((n_entries, n_entries))), dtype=dtype)
 
     def through(x):  # sum over the entries up to each entry
         return (upto @ x.reshape(n_entries, -1)).reshape(n_entries, n_skill, n_levels)
 
-    q = jnp.exp(through(log_fail))
+    if params.learning_rate is None:  # one pass probability per (skill, level)
+        edges = jnp.asarray(grid.attempt_edges(), dtype=dtype)[:, None, None]
+        q = jnp.exp(-edges * jax.nn.softplus((skill[:, None] - d[None]) / params.temperature))
+    else:
+        logits = (skill[None, :, None] + params.learning_rate * (middle - 1.0) - d[None, None]) / (
+            params.temperature
+        )
+        q = jnp.exp(through(-jax.nn.softplus(logits) * size))
     q_before = jnp.concatenate([jnp.ones_like(q[:1]), q[:-1]], axis=0)
     passed_at = q_before - q
     h = through(passed_at / middle)
@@ -260,14 +267,25 @@ def per_type_rates(difficulty, params: PopulationParams, grid: TypeGrid = DEFAUL
     return h, h_sq, log_pass, q
 
 
+def _sum_before(x, block: int = 16):
+    """``y_l = sum_{j<l} x_j`` along the last axis: within blocks of ``block`` entries by one
+    small triangular matrix, then the blocks' totals carried over (a product with an ``L x L``
+    triangular matrix costs ``L / block`` times as much)."""
+    n = x.shape[-1]
+    n_blocks = -(-n // block)
+    padded = jnp.pad(x, [(0, 0)] * (x.ndim - 1) + [(0, n_blocks * block - n)])
+    padded = padded.reshape(*x.shape[:-1], n_blocks, block)
+    within = padded @ jnp.asarray(np.triu(np.ones((block, block)), 1), dtype=x.dtype)
+    offsets = padded.sum(-1) @ jnp.asarray(np.triu(np.ones((n_blocks, n_blocks)), 1), dtype=x.dtype)
+    return (within + offsets[..., None]).reshape(*x.shape[:-1], -1)[..., :n]
+
+
 def survivor_shares(log_pass, params: PopulationParams, grid: TypeGrid = DEFAULT_GRID):
     """``w_l(t)``, ``(J, S, L)``: each type's share of level ``l``'s players, from the types'
     ``log P(pass)`` at every level (an exclusive sum over earlier levels, normalised)."""
     dtype = log_pass.dtype
-    n_levels = log_pass.shape[-1]
     _, w_nodes = grid.skill_nodes()
-    earlier = jnp.asarray(np.triu(np.ones((n_levels, n_levels)), 1), dtype=dtype)
-    log_surv = log_pass @ earlier
+    log_surv = _sum_before(log_pass)
     pmf = grid.persistence(params.persistence_median, params.persistence_sd)
     log_w0 = (
         jnp.log(jnp.maximum(pmf, 1e-30)).astype(dtype)[:, None]

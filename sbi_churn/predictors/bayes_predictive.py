@@ -61,8 +61,9 @@ class PredictiveMixin:
     def _latent(self, raw: np.ndarray, eps: np.ndarray, index: np.ndarray) -> dict:
         """Difficulty and mean-field rates per draw for features ``raw`` ``(L, F)`` and
         residuals ``eps``."""
+        import jax
+
         from ..population.bayes_model import POPULATION_SITES, population_params, skill_scale
-        from ..population.typegrid import PopulationParams
 
         s = {k: v[index] for k, v in self.samples_.items()}
         x = self._standardise(raw)
@@ -74,11 +75,12 @@ class PredictiveMixin:
         batched = _batched_rates(self._grid())
         flat_d = d.reshape(-1, d.shape[-1]).astype(np.float32)
         mean_field = population_params({k: s[k].reshape(-1) for k in POPULATION_SITES})
-        params = [np.asarray(p, dtype=np.float32) for p in mean_field[:-1]]
+        mean_field = mean_field._replace(temperature=np.ones_like(mean_field.skill_sd))
+        params = jax.tree.map(lambda p: np.asarray(p, dtype=np.float32), mean_field)
         out: dict[str, list] = {"pass_rate": [], "pass_rate_sq": [], "churn_rate": []}
         for start in range(0, len(flat_d), _CHUNK):
             part = slice(start, start + _CHUNK)
-            chunk = PopulationParams(*(p[part] for p in params), np.ones_like(params[0][part]))
+            chunk = jax.tree.map(lambda p: p[part], params)  # noqa: B023 (used at once)
             rates = batched(flat_d[part], chunk)
             for key in out:
                 out[key].append(np.asarray(rates[key], dtype=float))

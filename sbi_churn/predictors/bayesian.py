@@ -61,6 +61,7 @@ from .nuts import (
     rerun_stuck_chains,
     run_chains,
     run_chains_in_processes,
+    sample_chains,
 )
 from .nuts_start import mode_start
 from .settings import SamplerSettings
@@ -237,12 +238,18 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         )
         key = jax.random.PRNGKey(self.seed)
         starts = self.start_.starts(self.num_chains, self.seed)
-        if self.chain_method_ == "processes":  # mcmc_ is not run: it holds the settings
+        settings = self._sampler_settings(
+            self.num_warmup, self.num_samples, self.start_.inverse_mass
+        )
+        keys = jax.random.split(key, self.num_chains)
+        # mcmc_ is run by NumPyro's own chain methods only; otherwise it holds the settings.
+        if self.chain_method_ == "processes":
             self.draws_, self.sample_stats_ = run_chains_in_processes(
-                self._sampler_settings(self.num_warmup, self.num_samples, self.start_.inverse_mass),
-                jax.random.split(key, self.num_chains),
-                self.model_kwargs_,
-                starts,
+                settings, keys, self.model_kwargs_, starts
+            )
+        elif self.chain_method_ == "sequential":
+            self.draws_, self.sample_stats_ = sample_chains(
+                settings, keys, self.model_kwargs_, starts
             )
         else:
             self.draws_, self.sample_stats_ = run_chains(
@@ -253,11 +260,13 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
             self.rerun_chains_, self.stuck_chains_ = rerun_stuck_chains(
                 self.draws_,
                 self.sample_stats_,
-                lambda: self._sampler(
-                    self.num_warmup, self.num_samples, 1, "sequential", self.start_.inverse_mass
+                lambda chain_key, start: sample_chains(
+                    settings,
+                    chain_key[None],
+                    self.model_kwargs_,
+                    {k: v[None] for k, v in start.items()},
                 ),
                 key,
-                self.model_kwargs_,
                 lambda chain: self.start_.starts(1, self.seed + 1 + chain),
             )
 

@@ -1,12 +1,13 @@
 """NUTS for the population model: the sampler, how its chains run here, stuck-chain reruns.
 
-:func:`nuts_sampler` builds NumPyro's ``MCMC`` of NUTS with the predictor's settings (mass
-matrix structure, target acceptance, tree depth, starts); :func:`run_chains` runs
-it and copies draws and statistics off the devices, :func:`run_chains_in_processes` runs the
-chains in worker processes, one a core; :func:`rerun_stuck_chains` samples again,
-once, each chain that never moved. :func:`choose_chain_method` picks how the chains share
-this machine's cores and :func:`reclaim_compiled_code` keeps a process that fits many models
-below Linux's memory-map limit.
+:func:`sample_chains` runs NUTS chains one after another in one compiled program (NumPyro's
+NUTS kernels and adaptation), :func:`run_chains_in_processes` runs them in worker processes,
+one a core, each by :func:`sample_chains`; :func:`nuts_sampler` builds NumPyro's ``MCMC`` of
+NUTS with the same settings (mass matrix structure, target acceptance, tree depth) for
+NumPyro's own chain methods, which :func:`run_chains` runs; :func:`rerun_stuck_chains`
+samples again, once, each chain that never moved. :func:`choose_chain_method` picks how the
+chains share this machine's cores and :func:`reclaim_compiled_code` keeps a process that fits
+many models below Linux's memory-map limit.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ __all__ = [
     "rerun_stuck_chains",
     "run_chains",
     "run_chains_in_processes",
+    "sample_chains",
     "usable_cores",
 ]
 
@@ -96,8 +98,8 @@ def choose_chain_method(num_chains: int, requested: str = "auto") -> str:
 
 
 class ChainWorker:
-    """One worker process of :func:`run_chains_in_processes`: its chains, one after another,
-    on one core.
+    """One worker process of :func:`run_chains_in_processes`: its chains, one after another
+    (:func:`sample_chains`), on one core.
 
     ``core`` pins the process (before JAX starts its thread pool); ``sampler`` holds the
     keyword arguments of :func:`nuts_sampler` but ``chains`` and ``chain_method``.
@@ -109,29 +111,23 @@ class ChainWorker:
         self.sampler = sampler
 
     def run(self, keys: np.ndarray, model_kwargs: dict, init_params: dict | None):
-        """:func:`run_chains` of ``len(keys)`` chains, chain ``i`` from ``keys[i]`` and
+        """:func:`sample_chains` of ``len(keys)`` chains, chain ``i`` from ``keys[i]`` and
         ``init_params`` entry ``i`` (a leading chain axis)."""
-        import jax.numpy as jnp
-
-        n = len(keys)
-        mcmc = nuts_sampler(chains=n, chain_method="sequential", **self.sampler)
-        if init_params is not None and n == 1:
-            init_params = {k: v[0] for k, v in init_params.items()}
-        return run_chains(mcmc, jnp.asarray(keys[0] if n == 1 else keys), model_kwargs, init_params)
+        return sample_chains(self.sampler, keys, model_kwargs, init_params)
 
 
 def run_chains_in_processes(
     sampler: dict, keys: Any, model_kwargs: dict, init_params: dict | None = None
 ) -> tuple[dict, dict]:
-    """Chains in worker processes, one a core: ``(draws, statistics)`` as :func:`run_chains`.
+    """Chains in worker processes, one a core: ``(draws, statistics)`` as :func:`sample_chains`.
 
     Chain ``i`` runs from ``keys[i]`` (``jax.random.split`` of the fit's key, as NumPyro splits
     it for its own multi-chain methods) and ``init_params`` entry ``i``; the chains are split
     into as many contiguous groups as there are usable cores (at most one a chain), each group
     sampled in its own :class:`~sbi_churn.parallel.WorkerGroup` process pinned to one core,
-    its chains one after another. A chain's draws depend on its key and start only, not on
-    how many workers share the chains. ``sampler``: keyword arguments of :func:`nuts_sampler`
-    but ``chains`` and ``chain_method``.
+    its chains one after another by :func:`sample_chains`. A chain's draws depend on its key
+    and start only, not on how many workers share the chains. ``sampler``: keyword arguments
+    of :func:`nuts_sampler` but ``chains`` and ``chain_method``.
     """
     import jax
 
@@ -153,6 +149,111 @@ def run_chains_in_processes(
         for part in (0, 1)
     )
     return draws, stats
+
+
+def sample_chains(
+    sampler: dict, keys: Any, model_kwargs: dict, init_params: dict
+) -> tuple[dict, dict]:
+    """NUTS chains in this process, one after another, by one compiled program:
+    ``(draws, statistics)``, numpy arrays ``(n_chains, n_draws, ...)``.
+
+    Chain ``i`` starts from ``init_params`` entry ``i`` (unconstrained, by site, a leading
+    chain axis) with key ``keys[i]``. The program is NumPyro's NUTS kernels
+    (:func:`numpyro.infer.hmc.hmc` on the model's potential energy, with NumPyro's step-size
+    and mass-matrix adaptation) run through the warm-up and the draws in ``lax.scan``, the
+    kept draws constrained with the model's deterministic sites (what
+    ``MCMC.get_samples`` returns); the statistics are those of :data:`EXTRA_FIELDS`. It is
+    compiled once and reused by every chain: NumPyro's ``MCMC`` initialises each chain by
+    running the model op by op and compiles its sampling loop again for each one, 15-25 s a
+    chain on the population model (``docs/concepts/predictors.md``). ``sampler``: keyword
+    arguments of :func:`nuts_sampler` but ``chains`` and ``chain_method``.
+    """
+    import jax.numpy as jnp
+
+    keys = np.asarray(keys)
+    run = _chain_program(model_kwargs=model_kwargs, **sampler)
+    inverse_mass = sampler.get("inverse_mass")
+    results = []
+    for i, key in enumerate(keys):
+        start = {k: jnp.asarray(v[i]) for k, v in init_params.items()}
+        results.append(run(jnp.asarray(key), start, inverse_mass))
+    return tuple(  # type: ignore[return-value]
+        to_host({k: jnp.stack([r[part][k] for r in results]) for k in results[0][part]})
+        for part in ("draws", "statistics")
+    )
+
+
+def _chain_program(
+    model: Callable,
+    *,
+    model_kwargs: dict,
+    warmup: int,
+    draws: int,
+    dense_mass: bool | str,
+    target_accept: float,
+    max_tree_depth: int,
+    progress_bar: bool,
+    inverse_mass: Any = None,
+) -> Callable:
+    """``run(key, start, inverse_mass) -> {"draws", "statistics"}``, one chain, jitted
+    (:func:`sample_chains`); ``inverse_mass`` None starts from the identity."""
+    from functools import partial
+
+    import jax
+    from numpyro.infer.hmc import hmc
+    from numpyro.infer.util import constrain_fn, potential_energy
+
+    del inverse_mass  # an argument of the program, so one compilation serves any start
+    init_kernel, sample_kernel = hmc(
+        potential_fn=partial(potential_energy, model, (), model_kwargs), algo="NUTS"
+    )
+    structure = mass_structure(dense_mass)
+    report = _progress_reporter(warmup + draws) if progress_bar else None
+
+    def step(state, i):
+        state = sample_kernel(state)
+        if report is not None:
+            jax.debug.callback(report, i)
+        return state, (state.z, state.diverging, state.num_steps, state.energy)
+
+    @jax.jit
+    def run(key, start, inverse_mass):
+        state = init_kernel(
+            start,
+            warmup,
+            inverse_mass_matrix=inverse_mass,
+            dense_mass=structure,
+            target_accept_prob=target_accept,
+            max_tree_depth=max_tree_depth,
+            rng_key=key,
+        )
+        # One scan through warm-up and draws (the warm-up's few positions are dropped after):
+        # a second scan would compile NUTS's step a second time.
+        _, trace = jax.lax.scan(step, state, jax.numpy.arange(warmup + draws))
+        z, diverging, num_steps, energy = jax.tree.map(lambda x: x[warmup:], trace)
+        kept = jax.lax.map(
+            lambda one: constrain_fn(model, (), model_kwargs, one, return_deterministic=True), z
+        )
+        statistics = {"diverging": diverging, "num_steps": num_steps, "energy": energy}
+        return {"draws": kept, "statistics": statistics}
+
+    return run
+
+
+def _progress_reporter(total: int) -> Callable:
+    """A host callback ``report(i)`` that moves a progress bar of ``total`` iterations."""
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=total, desc="NUTS", unit="it", leave=False)
+
+    def report(i) -> None:
+        bar.n = int(i) + 1
+        if bar.n % 10 == 0 or bar.n == total:
+            bar.refresh()
+        if bar.n == total:
+            bar.reset()
+
+    return report
 
 
 def nuts_sampler(
@@ -210,21 +311,20 @@ def run_chains(
 def rerun_stuck_chains(
     draws: dict,
     stats: dict,
-    one_chain: Callable[[], Any],
+    one_chain: Callable[[Any, dict], tuple[dict, dict]],
     key: Any,
-    model_kwargs: dict,
-    new_start: Callable[[int], dict | None] = lambda chain: None,
+    new_start: Callable[[int], dict],
 ) -> tuple[list[int], list[int]]:
     """Rerun, once each, the chains that did not move, from a new start; ``(rerun, stuck)``.
 
     A chain whose every kept draw of the global parameters is the same had its step size
     collapse in warm-up (its start lay where the sampler could not move), so it is no sample.
-    It is sampled again by a fresh one-chain sampler ``one_chain()`` with its own key
-    (``key`` folded with ``1 + chain``, and a new start), and its draws and
-    statistics replace the old ones in ``draws`` and ``stats``, in place; ``new_start(chain)``
-    gives its starting values (None: the prior medians). Returns the chains
-    rerun and those still stuck after it (the diagnostics name them), and warns
-    (:class:`StuckChainWarning`) when any was rerun.
+    It is sampled again by ``one_chain(chain_key, start)`` (``(draws, statistics)`` with a
+    chain axis of 1, e.g. :func:`sample_chains` of one chain) with its own key (``key``
+    folded with ``1 + chain``) from ``new_start(chain)``, and its draws and statistics replace
+    the old ones in ``draws`` and ``stats``, in place. Returns the chains rerun and those
+    still stuck after it (the diagnostics name them), and warns (:class:`StuckChainWarning`)
+    when any was rerun.
     """
     import jax
 
@@ -239,9 +339,7 @@ def rerun_stuck_chains(
         return [], []
     n = next(iter(draws.values())).shape[0]
     for chain in stuck:
-        new_draws, new_stats = run_chains(
-            one_chain(), jax.random.fold_in(key, 1 + chain), model_kwargs, new_start(chain)
-        )
+        new_draws, new_stats = one_chain(jax.random.fold_in(key, 1 + chain), new_start(chain))
         for store, new in ((draws, new_draws), (stats, new_stats)):
             for name, values in new.items():
                 store[name][chain] = values[0]

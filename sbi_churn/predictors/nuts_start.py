@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["NutsStart", "mode_start"]
+__all__ = ["NutsStart", "mode_start", "prior_medians"]
 
 _STEP = 0.03  # h of the gradient's differences, in unconstrained units
 _CURVATURE_RANGE = (1.0, 1e6)  # inverse-mass variances between 1e-6 and 1
@@ -105,25 +105,14 @@ def mode_start(
     import jax
     import jax.numpy as jnp
     from jax.flatten_util import ravel_pytree
-    from numpyro.infer import init_to_median
-    from numpyro.infer.util import initialize_model
+    from numpyro.infer.util import potential_energy
     from scipy.optimize import minimize
 
-    key = jax.random.PRNGKey(seed)
-    # validate_grad=False: NumPyro would check the gradient at the start op by op (a few hundred
-    # small compilations, most of a fit's start); L-BFGS below backs off a non-finite one.
-    info = initialize_model(
-        key,
-        model,
-        model_kwargs=model_kwargs,
-        init_strategy=init_to_median(num_samples=15),
-        validate_grad=False,
-    )
-    x0, unravel = ravel_pytree(info.param_info.z)
+    x0, unravel = ravel_pytree(prior_medians(model, model_kwargs, seed))
     dtype = x0.dtype
 
     def potential(x):
-        return info.potential_fn(unravel(x))
+        return potential_energy(model, (), model_kwargs, unravel(x))
 
     value_and_grad = jax.jit(jax.value_and_grad(potential))
     evaluations = 0
@@ -168,6 +157,33 @@ def mode_start(
         converged=bool(result.success),
         evaluations=evaluations,
     )
+
+
+def prior_medians(model: Callable, model_kwargs: dict, seed: int) -> dict:
+    """Each latent site's prior median (of 15 prior draws by ``seed``, NumPyro's
+    ``init_to_median``) in unconstrained coordinates, by site.
+
+    One small compiled program: the model is traced with every latent site set to its median
+    and only those values are computed (the likelihood, which nothing returned depends on, is
+    dropped by the compiler). NumPyro's ``initialize_model`` runs the whole model op by op
+    instead, about 10 s of a fit's start on the population model.
+    """
+    import jax
+    from numpyro import handlers
+    from numpyro.distributions.transforms import biject_to
+    from numpyro.infer import init_to_median
+
+    def medians(key):
+        seeded = handlers.seed(model, rng_seed=key)
+        at_medians = handlers.substitute(seeded, substitute_fn=init_to_median(num_samples=15))
+        traced = handlers.trace(at_medians).get_trace(**model_kwargs)
+        return {
+            name: biject_to(site["fn"].support).inv(site["value"])
+            for name, site in traced.items()
+            if site["type"] == "sample" and not site["is_observed"]
+        }
+
+    return jax.jit(medians)(jax.random.PRNGKey(seed))
 
 
 def _dense_site_blocks(dense_blocks, sites: list[str]) -> list[tuple[str, ...]]:
