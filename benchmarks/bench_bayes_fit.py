@@ -74,11 +74,11 @@ def naive_model(features, pass_rate, churn_rate, players, grid=DEFAULT_GRID):
         dist.Normal(0.0, 1.0 / np.sqrt(n_features)).expand([n_features]).to_event(1),
     )
     sd_d = numpyro.sample("difficulty_sd", dist.HalfNormal(1.0))
-    skill_sd = numpyro.sample("skill_sd", dist.LogNormal(0.0, 0.5))
+    population = sample_population()
+    skill_sd = population.skill_sd
     scale = skill_scale(skill_sd)
     with numpyro.plate("level", n_levels):
         d = numpyro.sample("difficulty", dist.Normal(scale * (a + features @ coef), scale * sd_d))
-    population = sample_population(skill_sd)  # learning already in per-player units
     kc = numpyro.sample("churn_precision", dist.LogNormal(np.log(300.0), 1.5))
     z, w = grid.skill_nodes()
     skill = skill_sd * jnp.asarray(z)
@@ -91,7 +91,7 @@ def naive_model(features, pass_rate, churn_rate, players, grid=DEFAULT_GRID):
         # Types (skill node, attempt-axis entry); an entry stands for a block of attempts at
         # its middle attempt's pass probability (sbi_churn/population/typegrid.py).
         d_l, l = inputs
-        logit = skill[:, None] + population.learning_rate * (middle[None, :] - 1.0) - d_l
+        logit = skill[:, None] - d_l  # no learning within a level: one p per skill node
         q = jnp.exp(jnp.cumsum(-jax.nn.softplus(logit) * size, axis=-1))
         passed_at = jnp.concatenate([jnp.ones_like(q[:, :1]), q[:, :-1]], axis=-1) - q
         inv = jnp.cumsum(passed_at / middle, axis=-1)

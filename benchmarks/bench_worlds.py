@@ -73,6 +73,8 @@ from worlds_summary import (
     world_line,
 )
 
+from sbi_churn.predictors.settings import FORECAST_SAMPLER
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 DEFAULT_OUT = RESULTS / "bench_worlds"
@@ -101,8 +103,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument("--data-seed", type=int, default=0, help="seed of the model world's data")
     parser.add_argument("--chains", type=int, default=4)
-    parser.add_argument("--warmup", type=int, default=250)
-    parser.add_argument("--draws", type=int, default=250)
+    parser.add_argument("--warmup", type=int, default=FORECAST_SAMPLER.warmup)
+    parser.add_argument("--draws", type=int, default=FORECAST_SAMPLER.draws)
     parser.add_argument("--seed", type=int, default=0, help="sampler seed")
     parser.add_argument("--target-accept", type=float, default=0.85)
     parser.add_argument(

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from ..predictors.settings import FORECAST_SAMPLER
 from ..virtual_humans import BUNDLED_DIR as BUNDLED
 from ._inputs import interval_option
 from ._options import (
@@ -49,7 +50,7 @@ FORECAST_OUTPUTS = (
     "Fit on telemetry up to this level; forecast and check the later ones.", default=134
 )
 @interval_option("Credible-interval probability.")
-@sampler_options(warmup=250, draws=250)
+@sampler_options(warmup=FORECAST_SAMPLER.warmup, draws=FORECAST_SAMPLER.draws)
 @grid_options()
 @position_trend_option(
     "Give the difficulty a linear trend in the level's position, so new levels continue "

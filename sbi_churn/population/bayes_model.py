@@ -304,8 +304,8 @@ def population_model(
         dist.Normal(0.0, 1.0 / np.sqrt(n_features)).expand([n_features]).to_event(1),
     )
     sd_d = numpyro.sample("difficulty_sd", dist.HalfNormal(1.0))
-    skill_sd = numpyro.sample("skill_sd", _SpreadLogNormal(0.0, 0.5))
-    population = sample_population(skill_sd)
+    population = sample_population()
+    skill_sd = population.skill_sd
     kappa = numpyro.sample("churn_precision", dist.LogNormal(np.log(300.0), 1.5))
     # Marginal units: E_s[sigmoid(s - d)] ~ sigmoid(-d / c), so scaling by c keeps a level's
     # average pass probability fixed while skill_sd moves (no banana between the two).
@@ -377,12 +377,13 @@ def population_model(
         )
 
 
-def sample_population(skill_sd) -> PopulationParams:
-    """Sample the population parameters after ``skill_sd`` (priors in the module docstring);
-    the mean field's parameters by :func:`population_params`."""
+def sample_population() -> PopulationParams:
+    """Sample the population parameters (priors and sampling coordinates in the module
+    docstring); the mean field's parameters by :func:`population_params`. The one home of
+    these priors: any model of the population samples them here."""
     return population_params(
         {
-            "skill_sd": skill_sd,
+            "skill_sd": numpyro.sample("skill_sd", _SpreadLogNormal(0.0, 0.5)),
             "persistence_median": numpyro.sample(
                 "persistence_median", dist.LogNormal(np.log(20.0), 1.0)
             ),

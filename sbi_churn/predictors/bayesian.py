@@ -96,8 +96,9 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
         NUTS tree depth cap.
     chain_method:
         ``"auto"`` (see :func:`choose_chain_method`), ``"processes"`` (a worker process a
-        core, :func:`~sbi_churn.predictors.nuts.run_chains_in_processes`), or NumPyro's
-        ``"parallel"``, ``"vectorized"`` or ``"sequential"``.
+        core, :func:`~sbi_churn.predictors.nuts.run_chains_in_processes`), ``"sequential"``
+        (this process, :func:`~sbi_churn.predictors.nuts.sample_chains`), or NumPyro's
+        ``MCMC`` with its ``"parallel"`` or ``"vectorized"``.
     position_trend:
         Add the level's position in the sequence as one more standardised covariate of the
         difficulty, ``z_l = (l - (L + 1)/2) / sd(1..L)`` with ``L`` the fitted sequence's
@@ -109,7 +110,7 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
     seed:
         Seed of the sampler and of the predictive draws.
     progress_bar:
-        Show NumPyro's progress bar.
+        Show a progress bar of each chain's iterations (NumPyro's, for its own chain methods).
     """
 
     def __init__(

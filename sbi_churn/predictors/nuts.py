@@ -84,8 +84,8 @@ def usable_cores() -> list[int]:
 def choose_chain_method(num_chains: int, requested: str = "auto") -> str:
     """How to run ``num_chains`` NUTS chains: ``requested``, or for ``"auto"`` several chains
     on a machine of several cores ``"processes"`` (:func:`run_chains_in_processes`), else
-    ``"sequential"``. NumPyro's own ``"vectorized"``, ``"parallel"`` and ``"sequential"``
-    run in this process.
+    ``"sequential"`` (:func:`sample_chains` in this process). NumPyro's own ``"vectorized"``
+    and ``"parallel"`` run its ``MCMC`` in this process.
 
     Why not NumPyro's: on CPU a batched (``"vectorized"``) step costs about what its chains'
     gradients cost one after another and waits for the chain with the longest trajectory, and

@@ -163,10 +163,10 @@ def prior_medians(model: Callable, model_kwargs: dict, seed: int) -> dict:
     """Each latent site's prior median (of 15 prior draws by ``seed``, NumPyro's
     ``init_to_median``) in unconstrained coordinates, by site.
 
-    One small compiled program: the model is traced with every latent site set to its median
-    and only those values are computed (the likelihood, which nothing returned depends on, is
-    dropped by the compiler). NumPyro's ``initialize_model`` runs the whole model op by op
-    instead, about 10 s of a fit's start on the population model.
+    One compiled program: the model is traced with every latent site set to its median and
+    only those values are returned (the likelihood, which none of them depends on, is left out
+    of the computation), where NumPyro's ``initialize_model`` runs the whole model op by op
+    (timings: ``docs/concepts/predictors.md``).
     """
     import jax
     from numpyro import handlers

@@ -12,7 +12,7 @@ from typing import Any
 
 from ..tables.errors import SbiChurnError
 
-__all__ = ["SamplerSettings"]
+__all__ = ["FORECAST_SAMPLER", "SamplerSettings"]
 
 
 @dataclass(frozen=True)
@@ -64,3 +64,9 @@ class SamplerSettings:
     def replace(self, **changes: Any) -> SamplerSettings:
         """A copy with ``changes`` (checked like the original)."""
         return dataclasses.replace(self, **changes)
+
+
+FORECAST_SAMPLER = SamplerSettings(warmup=250, draws=400)
+"""The budget of ``sbi-churn forecast`` (and of the worlds benchmark that scores it): 4 chains
+of 250 warm-up iterations and 400 draws, enough for a bulk and tail ESS of 400 for every global
+of the bundled forecast with R-hat below 1.01 (``docs/concepts/predictors.md``)."""
