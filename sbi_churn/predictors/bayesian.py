@@ -243,14 +243,16 @@ class BayesianPopulationPredictor(PredictiveMixin, RatePredictor):
             self.num_warmup, self.num_samples, self.start_.inverse_mass
         )
         keys = jax.random.split(key, self.num_chains)
+        # starts() leaves out the chain axis of one chain, as NumPyro's MCMC wants it.
+        by_chain = starts if self.num_chains > 1 else {k: v[None] for k, v in starts.items()}
         # mcmc_ is run by NumPyro's own chain methods only; otherwise it holds the settings.
         if self.chain_method_ == "processes":
             self.draws_, self.sample_stats_ = run_chains_in_processes(
-                settings, keys, self.model_kwargs_, starts
+                settings, keys, self.model_kwargs_, by_chain
             )
         elif self.chain_method_ == "sequential":
             self.draws_, self.sample_stats_ = sample_chains(
-                settings, keys, self.model_kwargs_, starts
+                settings, keys, self.model_kwargs_, by_chain
             )
         else:
             self.draws_, self.sample_stats_ = run_chains(
