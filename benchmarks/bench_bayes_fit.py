@@ -133,12 +133,12 @@ def _load() -> str:
     return "load average " + " ".join(f"{v:.1f}" for v in os.getloadavg())
 
 
-def _worst(mcmc) -> dict:
-    """Rank-normalised max R-hat, min bulk and tail ESS over the scalar global parameters."""
+def _worst(draws: dict) -> dict:
+    """Rank-normalised max R-hat, min bulk and tail ESS over the scalar global parameters of
+    ``draws`` (by site, ``(chains, draws, ...)``)."""
     from sbi_churn.inference import arviz_compat as azc
 
-    grouped = mcmc.get_samples(group_by_chain=True)
-    obj = azc.from_draws({k: np.asarray(grouped[k]) for k in GLOBAL_SITES})
+    obj = azc.from_draws({k: np.asarray(draws[k]) for k in GLOBAL_SITES})
     table = azc.summary(obj, var_names=list(GLOBAL_SITES))
     return {
         "max_rhat": float(table["r_hat"].max()),
@@ -169,14 +169,11 @@ def gradient_seconds(model, args, kwargs, repeats: int = 50) -> float:
     return (_cpu() - cpu) / repeats
 
 
-def _sampler_line(mcmc) -> str:
-    extra = mcmc.get_extra_fields()
-    steps = np.asarray(extra["num_steps"])
-    step_size = np.atleast_1d(np.asarray(mcmc.last_state.adapt_state.step_size))
+def _sampler_line(stats: dict) -> str:
+    steps = np.asarray(stats["num_steps"])
     return (
-        f"divergences {int(np.sum(extra['diverging']))}, leapfrog steps per draw mean "
-        f"{steps.mean():.1f} (max {steps.max()}), adapted step size per chain "
-        + " ".join(f"{v:.3f}" for v in step_size)
+        f"divergences {int(np.sum(stats['diverging']))}, leapfrog steps per draw mean "
+        f"{steps.mean():.1f} (max {steps.max()})"
     )
 
 
@@ -250,13 +247,13 @@ def main() -> None:
     start, cpu = time.perf_counter(), _cpu()
     model.fit(features, human)
     ours_wall, ours_cpu = time.perf_counter() - start, _cpu() - cpu
-    ours = _worst(model.mcmc_)
+    ours = _worst(model.draws_)
     say(
         f"ours: {args.chains} chains x ({args.warmup} + {args.samples}), "
         f"chain_method={model.chain_method_}: {ours_wall:.1f} s wall, {ours_cpu:.1f} s CPU, "
         f"{_load()}"
     )
-    say(f"  {_sampler_line(model.mcmc_)}")
+    say(f"  {_sampler_line(model.sample_stats_)}")
     say(
         f"  globals: max R-hat {ours['max_rhat']:.3f}, min bulk ESS {ours['min_bulk_ess']:.0f} "
         f"({ours['worst']}), min tail ESS {ours['min_tail_ess']:.0f}"
@@ -284,12 +281,12 @@ def main() -> None:
             extra_fields=("num_steps", "diverging"),
         )
         naive_wall, naive_cpu = time.perf_counter() - start, _cpu() - cpu
-        naive = _worst(mcmc)
+        naive = _worst(mcmc.get_samples(group_by_chain=True))
         say(
             f"naive scan, sampled difficulties (reduced budget): 2 chains x ({args.naive_warmup} + "
             f"{args.naive_samples}): {naive_wall:.1f} s wall, {naive_cpu:.1f} s CPU, {_load()}"
         )
-        say(f"  {_sampler_line(mcmc)}")
+        say(f"  {_sampler_line(mcmc.get_extra_fields(group_by_chain=True))}")
         say(
             f"  globals: max R-hat {naive['max_rhat']:.3f}, min bulk ESS "
             f"{naive['min_bulk_ess']:.0f} ({naive['worst']}), min tail ESS "
