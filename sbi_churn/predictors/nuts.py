@@ -110,14 +110,14 @@ class ChainWorker:
             os.sched_setaffinity(0, {core})
         self.sampler = sampler
 
-    def run(self, keys: np.ndarray, model_kwargs: dict, init_params: dict | None):
+    def run(self, keys: np.ndarray, model_kwargs: dict, init_params: dict):
         """:func:`sample_chains` of ``len(keys)`` chains, chain ``i`` from ``keys[i]`` and
         ``init_params`` entry ``i`` (a leading chain axis)."""
         return sample_chains(self.sampler, keys, model_kwargs, init_params)
 
 
 def run_chains_in_processes(
-    sampler: dict, keys: Any, model_kwargs: dict, init_params: dict | None = None
+    sampler: dict, keys: Any, model_kwargs: dict, init_params: dict
 ) -> tuple[dict, dict]:
     """Chains in worker processes, one a core: ``(draws, statistics)`` as :func:`sample_chains`.
 
@@ -137,11 +137,8 @@ def run_chains_in_processes(
     cores = usable_cores()
     groups = np.array_split(np.arange(len(keys)), min(len(keys), len(cores)))
     sampler = {**sampler, "inverse_mass": jax.tree.map(np.asarray, sampler.get("inverse_mass"))}
-    init = None if init_params is None else jax.tree.map(np.asarray, dict(init_params))
-    calls = [
-        (keys[g], model_kwargs, None if init is None else {k: v[g] for k, v in init.items()})
-        for g in groups
-    ]
+    init = jax.tree.map(np.asarray, dict(init_params))
+    calls = [(keys[g], model_kwargs, {k: v[g] for k, v in init.items()}) for g in groups]
     with WorkerGroup(ChainWorker, [(cores[i], sampler) for i in range(len(groups))]) as group:
         results = group.call("run", calls)
     draws, stats = (
@@ -171,8 +168,9 @@ def sample_chains(
     import jax.numpy as jnp
 
     keys = np.asarray(keys)
-    run = _chain_program(model_kwargs=model_kwargs, **sampler)
-    inverse_mass = sampler.get("inverse_mass")
+    settings = dict(sampler)
+    inverse_mass = settings.pop("inverse_mass", None)  # an argument of the compiled program
+    run = _chain_program(model_kwargs=model_kwargs, **settings)
     results = []
     for i, key in enumerate(keys):
         start = {k: jnp.asarray(v[i]) for k, v in init_params.items()}
@@ -193,17 +191,16 @@ def _chain_program(
     target_accept: float,
     max_tree_depth: int,
     progress_bar: bool,
-    inverse_mass: Any = None,
 ) -> Callable:
     """``run(key, start, inverse_mass) -> {"draws", "statistics"}``, one chain, jitted
-    (:func:`sample_chains`); ``inverse_mass`` None starts from the identity."""
+    (:func:`sample_chains`); the inverse mass is an argument, so one compilation serves any
+    start (None starts from the identity)."""
     from functools import partial
 
     import jax
     from numpyro.infer.hmc import hmc
     from numpyro.infer.util import constrain_fn, potential_energy
 
-    del inverse_mass  # an argument of the program, so one compilation serves any start
     init_kernel, sample_kernel = hmc(
         potential_fn=partial(potential_energy, model, (), model_kwargs), algo="NUTS"
     )
